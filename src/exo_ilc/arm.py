@@ -280,9 +280,7 @@ ANTHROPOMETRY: dict[str, AnthropometricTable] = {
     # 281.7 / 275.1 mm, forearm 268.9 / 264.3 mm, hand 86.2 / 78.0 mm (to the third
     # metacarpale; we extend the hand to the fingertip with Winter's 0.108 H where the
     # frustum needs a length, see arm_from_anthropometry).
-    "de_leva_male": _de_leva(
-        "male", 0.0271, 0.0162, 0.0061, 0.5772, 0.4574, 0.1618, 0.1545, 0.108
-    ),
+    "de_leva_male": _de_leva("male", 0.0271, 0.0162, 0.0061, 0.5772, 0.4574, 0.1618, 0.1545, 0.108),
     "de_leva_female": _de_leva(
         "female", 0.0255, 0.0138, 0.0056, 0.5754, 0.4559, 0.1586, 0.1523, 0.108
     ),
@@ -323,7 +321,7 @@ class ArmParameters:
 
     def __post_init__(self):
         for seg in (self.upper_arm, self.forearm_hand):
-            seg.frustum  # validates the geometry
+            _ = seg.frustum  # validates the geometry
             if seg.joint_offset < 0 or seg.joint_offset > seg.length:
                 raise ExoIlcInputError(
                     f"segment {seg.name!r}: joint_offset {seg.joint_offset} must lie in "

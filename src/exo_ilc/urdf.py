@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from lxml import etree
 import yourdfpy
+from lxml import etree
 
 from exo_ilc.arm import ArmParameters, Segment
 from exo_ilc.errors import ExoIlcInputError
@@ -66,8 +66,9 @@ def _keep_name(fname: str) -> str:
 
 def _frustum_mesh(seg: Segment, sections: int = 32) -> trimesh.Trimesh:
     # Profile in the (radius, z) plane, revolved about z; the link hangs along -z.
+    # Ordered from the distal end up so that the faces point outwards.
     profile = np.array(
-        [[0.0, 0.0], [seg.r_proximal, 0.0], [seg.r_distal, -seg.length], [0.0, -seg.length]]
+        [[0.0, -seg.length], [seg.r_distal, -seg.length], [seg.r_proximal, 0.0], [0.0, 0.0]]
     )
     return trimesh.creation.revolve(profile, sections=sections)
 
@@ -238,6 +239,28 @@ def check_inertial(link_name: str, mass: float, inertia: np.ndarray, where: str 
         raise ExoIlcInputError(f"{prefix}: zero mass with non-zero inertia")
 
 
+def _check_tree(robot: yourdfpy.Robot, path: Path) -> None:
+    names = {link.name for link in robot.links}
+    seen_children: set[str] = set()
+    for joint in robot.joints:
+        for role in ("parent", "child"):
+            link = getattr(joint, role)
+            if link not in names:
+                raise ExoIlcInputError(
+                    f"{path}: joint {joint.name!r} names {role} link {link!r}, which does not exist"
+                )
+        if joint.child in seen_children:
+            raise ExoIlcInputError(
+                f"{path}: link {joint.child!r} is the child of more than one joint"
+            )
+        seen_children.add(joint.child)
+    roots = names - seen_children
+    if len(roots) != 1:
+        raise ExoIlcInputError(
+            f"{path}: a URDF tree needs exactly one root link, found {sorted(roots)}"
+        )
+
+
 def load_urdf(path: str | os.PathLike) -> yourdfpy.URDF:
     """Load a URDF with yourdfpy and check structure and physics.
 
@@ -261,6 +284,8 @@ def load_urdf(path: str | os.PathLike) -> yourdfpy.URDF:
     if not path.is_file():
         raise ExoIlcInputError(f"URDF file not found: {str(path)!r}")
     try:
+        # Strict parse first: yourdfpy silently recovers from broken XML.
+        etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
         urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # lxml and yourdfpy raise many types
         raise ExoIlcInputError(
@@ -268,10 +293,11 @@ def load_urdf(path: str | os.PathLike) -> yourdfpy.URDF:
         ) from exc
     if not urdf.validate():
         raise ExoIlcInputError(f"{path}: invalid URDF: {'; '.join(map(str, urdf.errors))}")
+    _check_tree(urdf.robot, path)
     for link in urdf.robot.links:
         if link.inertial is not None:
-            inertia = link.inertial.inertia if link.inertial.inertia is not None else np.zeros(
-                (3, 3)
+            inertia = (
+                link.inertial.inertia if link.inertial.inertia is not None else np.zeros((3, 3))
             )
             check_inertial(link.name, link.inertial.mass, inertia, where=str(path))
     return urdf

@@ -126,11 +126,6 @@ def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain
                 f"{where}: joint {joint.name!r} is {joint.type}: a free or planar base is not a "
                 "one-degree-of-freedom kinematic pair, which the Rodrigues model requires"
             )
-        if joint.mimic is not None:
-            raise UnsupportedChainError(
-                f"{where}: joint {joint.name!r} mimics {joint.mimic.joint!r}: coupled joints "
-                "are not supported"
-            )
         children[joint.parent].append(joint)
 
     def has_movable(link_name: str) -> bool:
@@ -197,6 +192,12 @@ def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain
         bodies.append(current_body)
     if not names:
         raise UnsupportedChainError(f"{where}: the robot has no revolute or prismatic joint")
+    for joint in robot.joints:
+        if joint.mimic is not None:
+            raise UnsupportedChainError(
+                f"{where}: joint {joint.name!r} mimics {joint.mimic.joint!r}: coupled joints "
+                "are not supported"
+            )
 
     joints_pos = np.array(joints_pos)
     masses, coms, inertias = [], [], []

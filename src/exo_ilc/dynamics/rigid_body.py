@@ -1,0 +1,215 @@
+"""Pinocchio rigid-body dynamics of a URDF arm.
+
+Follows Pinocchio's split between an immutable model and a workspace created from it:
+:class:`ArmModel` holds the kinematic/dynamic model and its collision and visual geometry;
+:meth:`ArmModel.workspace` creates a ``pinocchio.Data``; the free functions
+``f(model, data, q, ...)`` evaluate what the control layer needs:
+
+* :func:`mass_matrix` -- A(q) by CRBA (the paper's metric tensor, eq. 2);
+* :func:`nonlinear_effects` -- n(q, qd) = c(q, qd) + g(q) by RNEA (eq. 7);
+* :func:`gravity` -- g(q);
+* :func:`forward_dynamics` -- ABA;
+* :func:`inverse_dynamics` -- RNEA;
+* :func:`computed_torque` -- the inner loop of eq. (9), ``v = A(q) u + n(q, qd)``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from exo_ilc.dynamics.validation import as_state
+from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
+from exo_ilc.urdf import load_urdf
+
+__all__ = [
+    "ArmModel",
+    "mass_matrix",
+    "nonlinear_effects",
+    "gravity",
+    "forward_dynamics",
+    "inverse_dynamics",
+    "computed_torque",
+]
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """An immutable Pinocchio model of a fixed-base arm loaded from a URDF.
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+    collision_model, visual_model : pinocchio.GeometryModel
+    urdf_path : Path
+        The file it was loaded from.
+
+    Examples
+    --------
+    >>> from exo_ilc.urdf import default_urdf
+    >>> arm = ArmModel.load(default_urdf())
+    >>> data = arm.workspace()
+    >>> mass_matrix(arm, data, np.zeros(3)).shape
+    (3, 3)
+    """
+
+    model: pin.Model
+    collision_model: pin.GeometryModel
+    visual_model: pin.GeometryModel
+    urdf_path: Path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, gravity=(0.0, 0.0, -9.81)) -> ArmModel:
+        """Load and check a URDF (physical inertias, one DOF per joint).
+
+        Parameters
+        ----------
+        path : path-like
+            URDF file; relative mesh paths are resolved from its folder.
+        gravity : (3,) array_like
+            Gravity vector of the model.
+
+        Returns
+        -------
+        ArmModel
+        """
+        path = Path(path)
+        load_urdf(path)  # structure and physics, with a message naming the link
+        try:
+            model, cmodel, vmodel = pin.buildModelsFromUrdf(
+                str(path), package_dirs=[str(path.parent)]
+            )
+        except (ValueError, RuntimeError) as exc:
+            raise ExoIlcInputError(f"{path}: Pinocchio cannot load it: {exc}") from exc
+        for jid in range(1, model.njoints):
+            joint = model.joints[jid]
+            if joint.nq != joint.nv:
+                raise UnsupportedChainError(
+                    f"{path}: joint {model.names[jid]!r} has nq = {joint.nq} != nv = "
+                    f"{joint.nv} (continuous joint); exo-ilc needs q and qd of equal size"
+                )
+        model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
+        return cls(model, cmodel, vmodel, path)
+
+    @classmethod
+    def from_parameters(cls, params, directory: str | os.PathLike | None = None) -> ArmModel:
+        """Write the URDF of :class:`~exo_ilc.arm.ArmParameters` and load it.
+
+        Parameters
+        ----------
+        params : ArmParameters
+        directory : path-like, optional
+            Where to write; a temporary folder when omitted.
+        """
+        from exo_ilc.urdf import write_arm_urdf
+
+        folder = Path(directory) if directory else Path(tempfile.mkdtemp(prefix="exo_ilc_"))
+        path = write_arm_urdf(params, folder / f"{params.name}.urdf")
+        return cls.load(path, gravity=params.gravity)
+
+    @property
+    def nq(self) -> int:
+        """Number of joint coordinates."""
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names, in the order of q."""
+        return tuple(self.model.names[1:])
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """URDF effort limits (N m or N)."""
+        return np.array(self.model.effortLimit)
+
+    def workspace(self) -> pin.Data:
+        """A new Pinocchio workspace (``pinocchio.Data``) for this model."""
+        return self.model.createData()
+
+    def with_scaled_masses(self, factor: float) -> ArmModel:
+        """A copy whose every body mass and rotational inertia is multiplied by ``factor``.
+
+        Mass centres stay where they are (a uniform change of density).
+        """
+        if not (np.isfinite(factor) and factor > 0):
+            raise ExoIlcInputError(f"mass factor must be positive, got {factor!r}")
+        model = pin.Model(self.model)
+        for i in range(1, model.njoints):
+            inertia = model.inertias[i]
+            model.inertias[i] = pin.Inertia(
+                inertia.mass * factor, inertia.lever, inertia.inertia * factor
+            )
+        return ArmModel(model, self.collision_model, self.visual_model, self.urdf_path)
+
+
+def _vec(arm: ArmModel, x, name: str) -> np.ndarray:
+    b, single = as_state(x, arm.nq, name, single=True)
+    return b[0]
+
+
+def mass_matrix(arm: ArmModel, data: pin.Data, q) -> np.ndarray:
+    """Joint-space inertia matrix A(q) by CRBA, symmetric.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    data : pinocchio.Data
+        Workspace from ``arm.workspace()``.
+    q : (n,) array_like
+
+    Returns
+    -------
+    (n, n) array
+    """
+    A = pin.crba(arm.model, data, _vec(arm, q, "q"))
+    return np.triu(A) + np.triu(A, 1).T
+
+
+def nonlinear_effects(arm: ArmModel, data: pin.Data, q, qd) -> np.ndarray:
+    """n(q, qd) = c(q, qd) + g(q) of eq. (7), by RNEA."""
+    return pin.nonLinearEffects(arm.model, data, _vec(arm, q, "q"), _vec(arm, qd, "qd"))
+
+
+def gravity(arm: ArmModel, data: pin.Data, q) -> np.ndarray:
+    """Generalized gravity g(q) (Pinocchio's sign, tau = A qdd + c + g)."""
+    return pin.computeGeneralizedGravity(arm.model, data, _vec(arm, q, "q"))
+
+
+def inverse_dynamics(arm: ArmModel, data: pin.Data, q, qd, qdd) -> np.ndarray:
+    """tau = A(q) qdd + n(q, qd), by RNEA."""
+    return pin.rnea(arm.model, data, _vec(arm, q, "q"), _vec(arm, qd, "qd"), _vec(arm, qdd, "qdd"))
+
+
+def forward_dynamics(arm: ArmModel, data: pin.Data, q, qd, tau) -> np.ndarray:
+    """qdd = A(q)^-1 (tau - n(q, qd)), by ABA."""
+    return pin.aba(arm.model, data, _vec(arm, q, "q"), _vec(arm, qd, "qd"), _vec(arm, tau, "tau"))
+
+
+def computed_torque(arm: ArmModel, data: pin.Data, q, qd, u) -> np.ndarray:
+    """Computed-torque inner loop of eq. (9): ``v = A(q) u + n(q, qd)``.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        The *nominal* model the controller believes in (it may differ from the plant).
+    data : pinocchio.Data
+    q, qd : (n,) array_like
+        Measured state.
+    u : (n,) array_like
+        Outer-loop command, a joint acceleration (rad/s^2).
+
+    Returns
+    -------
+    (n,) array
+        Joint torques v.
+
+    Notes
+    -----
+    One RNEA call evaluates ``A(q) u + n(q, qd)`` without forming A.
+    """
+    return inverse_dynamics(arm, data, q, qd, u)

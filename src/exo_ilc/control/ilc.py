@@ -1,0 +1,373 @@
+"""Iterative learning control on sampled trial data (never imports Pinocchio or a simulator).
+
+Structure (after IterativeLearningControl2.jl: one small type per algorithm behind one
+interface):
+
+* :class:`TrialData` -- what one trial leaves behind: time grid, q, qd, qdd, the input applied
+  and its feedforward part, and the reference;
+* :class:`PDFeedback` -- the closed-loop (current-trial) term ``Kp e_k + Kv ed_k`` of eq. (12);
+* :class:`LearningLaw` -- the open-loop (learned) term: ``initial(...)`` gives trial 1's
+  feedforward, ``update(trial)`` the next trial's;
+* :class:`SgnPDD2` -- the paper's sgnPDD^2 law (eq. 12, 13, 21) with each of the paper's
+  ambiguities as a named option (:class:`SgnPDD2Options`).
+
+Sign convention: ``e = q_d - q`` (paper, after eq. 12).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from exo_ilc.control.schedules import AT_THRESHOLD, HOLE_FILL, StepSchedule
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = [
+    "TrialData",
+    "PDFeedback",
+    "LearningUpdate",
+    "LearningLaw",
+    "SgnPDD2Options",
+    "SgnPDD2",
+    "error_sums",
+]
+
+
+def _check_2d(name: str, a, shape) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.shape != shape:
+        raise ExoIlcInputError(f"trial data {name!r} must have shape {shape}, got {a.shape}")
+    return a
+
+
+@dataclass(frozen=True)
+class TrialData:
+    """Sampled signals of one trial.
+
+    Attributes
+    ----------
+    t : (N,) array
+        Uniform time grid from 0 to T (s).
+    q, qd, qdd : (N, n) arrays
+        Joint positions, velocities and accelerations (rad, rad/s, rad/s^2). ``qdd[k]`` is
+        the acceleration the plant had at ``t[k]``.
+    u : (N, n) array
+        The whole outer-loop input applied, ``u_ff + u_fb`` (rad/s^2), the paper's u_k.
+    u_ff : (N, n) array
+        Its feedforward (learned) part.
+    q_ref, qd_ref, qdd_ref : (N, n) arrays
+        The reference q_d and its derivatives.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    u: np.ndarray
+    u_ff: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    qdd_ref: np.ndarray
+
+    def __post_init__(self):
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 3 or not np.all(np.diff(t) > 0):
+            raise ExoIlcInputError("trial time grid must be 1-D, ascending, with >= 3 samples")
+        object.__setattr__(self, "t", t)
+        shape = np.shape(self.q)
+        if len(shape) != 2 or shape[0] != t.size:
+            raise ExoIlcInputError(f"trial data 'q' must have shape ({t.size}, n), got {shape}")
+        for f in fields(self)[1:]:
+            object.__setattr__(self, f.name, _check_2d(f.name, getattr(self, f.name), shape))
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.q.shape[1]
+
+    @property
+    def dt(self) -> float:
+        """Sample time (s)."""
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def e(self) -> np.ndarray:
+        """Tracking error e = q_d - q."""
+        return self.q_ref - self.q
+
+    @property
+    def ed(self) -> np.ndarray:
+        """Velocity error."""
+        return self.qd_ref - self.qd
+
+    @property
+    def edd(self) -> np.ndarray:
+        """Acceleration error from the plant's acceleration."""
+        return self.qdd_ref - self.qdd
+
+
+@dataclass(frozen=True)
+class PDFeedback:
+    """Current-trial PD feedback of eq. (12): ``u_fb = Kp e + Kv ed`` (diagonal gains, eq. 20).
+
+    Parameters
+    ----------
+    kp, kv : (n,) array_like
+        Diagonals of Kp and Kv, >= 0.
+    """
+
+    kp: np.ndarray
+    kv: np.ndarray
+
+    def __post_init__(self):
+        kp, kv = np.asarray(self.kp, float), np.asarray(self.kv, float)
+        if kp.ndim != 1 or kp.shape != kv.shape:
+            raise ExoIlcInputError(f"Kp and Kv must be 1-D of one length: {kp.shape}, {kv.shape}")
+        if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kv))):
+            raise ExoIlcInputError("Kp and Kv must be finite")
+        if np.any(kp < 0) or np.any(kv < 0):
+            raise ExoIlcInputError("Kp and Kv must be >= 0 (positive semi-definite diagonals)")
+        object.__setattr__(self, "kp", kp)
+        object.__setattr__(self, "kv", kv)
+
+    def __call__(self, e, ed) -> np.ndarray:
+        """Feedback input for errors of shape (..., n)."""
+        return self.kp * e + self.kv * ed
+
+
+@dataclass(frozen=True)
+class LearningUpdate:
+    """Result of a learning step.
+
+    Attributes
+    ----------
+    u_ff : (N, n) array
+        Feedforward for the next trial.
+    info : dict of str to (n,) arrays
+        Per-joint diagnostics (for the paper's law: ``se``, ``sed``, ``sedd``, ``M``,
+        ``M1``, ``M2``).
+    """
+
+    u_ff: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+class LearningLaw(ABC):
+    """Interface of an ILC learning law: feedforward for trial 1, then trial-to-trial updates.
+
+    Subclasses implement :meth:`update`; :meth:`initial` defaults to zero feedforward.
+    """
+
+    #: Short name used in tables and file names.
+    name: str = "law"
+
+    def initial(self, t: np.ndarray, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+        """Feedforward of the first trial (default: zero, u_0 = 0)."""
+        return np.zeros_like(np.asarray(q_ref, dtype=float))
+
+    @abstractmethod
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Next trial's feedforward from the data of the trial just run."""
+
+    def describe(self) -> dict:
+        """Configuration for run records."""
+        return {"name": self.name}
+
+
+def error_sums(trial: TrialData, mode: str, acceleration: str = "plant"):
+    """Error sums se, s ed, s edd of eq. (13), per joint.
+
+    Parameters
+    ----------
+    trial : TrialData
+    mode : {"sum", "integral"}
+        "sum" adds the samples as eq. (13) prints (scales with 1/dt); "integral" is the
+        trapezoidal time integral over [0, T] (independent of the sample time).
+    acceleration : {"plant", "differentiate"}
+        Source of edd: the plant's acceleration, or the numerical derivative of ed.
+
+    Returns
+    -------
+    e, ed, edd : (N, n) arrays
+    se, sed, sedd : (n,) arrays
+    """
+    e, ed = trial.e, trial.ed
+    if acceleration == "plant":
+        edd = trial.edd
+    elif acceleration == "differentiate":
+        edd = np.gradient(ed, trial.t, axis=0)
+    else:
+        raise ExoIlcInputError(f"acceleration must be 'plant' or 'differentiate': {acceleration!r}")
+    if mode == "sum":
+        sums = [x.sum(axis=0) for x in (e, ed, edd)]
+    elif mode == "integral":
+        sums = [np.trapezoid(x, trial.t, axis=0) for x in (e, ed, edd)]
+    else:
+        raise ExoIlcInputError(f"error_sum must be 'sum' or 'integral', got {mode!r}")
+    return e, ed, edd, *sums
+
+
+_CHOICES = {
+    "base": ("total", "feedforward"),
+    "error_sum": ("sum", "integral"),
+    "schedule_argument": ("own_sum", "error_sum"),
+    "hole": HOLE_FILL,
+    "acceleration": ("plant", "differentiate"),
+    "at_threshold": AT_THRESHOLD,
+    "initial_input": ("zero", "reference"),
+}
+
+
+@dataclass(frozen=True)
+class SgnPDD2Options:
+    """The paper's six ambiguities (notes/ilc.md), each a named option.
+
+    Attributes
+    ----------
+    base : {"total", "feedforward"}
+        Ambiguity 1, what ``u_{k-1}`` in eq. (12) is: the whole input applied in the last
+        trial (feedforward + feedback; open-closed ILC) or only its feedforward.
+    error_sum : {"sum", "integral"}
+        Ambiguity 2, eq. (13) as a plain sum over samples or a time integral.
+    schedule_argument : {"own_sum", "error_sum"}
+        Ambiguity 3: M', M'' depend on their own sums |s ed|, |s edd| (the text) or all on
+        |se| (as eq. 21 prints).
+    hole : {"lower", "upper"}
+        Ambiguity 4: how M' is filled on 0.2 < |.| < 0.5, from the band below (0.05) or
+        above (0.09).
+    acceleration : {"plant", "differentiate"}
+        Ambiguity 5: edd from the plant's acceleration or by differentiating the error.
+    at_threshold : {"upper", "lower"}
+        Ambiguity 6a: an argument equal to a threshold takes the band above or below.
+    initial_input : {"zero", "reference"}
+        Ambiguity 6b: trial 1's feedforward is zero (u_0 = 0) or the reference acceleration
+        (what computed torque would feed forward).
+    sign_deadband : float
+        Not in the paper: ``sgn(x)`` is taken as 0 for ``|x| <= sign_deadband``, so that the
+        sign of a signal at rounding level (e.g. edd(0) = 0 up to 1e-19 at the start of a
+        trial, assumption A3) does not decide a learning step. Default 1e-9 (in rad, rad/s,
+        rad/s^2), far below any tracking tolerance.
+    """
+
+    base: str = "total"
+    error_sum: str = "integral"
+    schedule_argument: str = "own_sum"
+    hole: str = "lower"
+    acceleration: str = "plant"
+    at_threshold: str = "upper"
+    initial_input: str = "zero"
+    sign_deadband: float = 1e-9
+
+    def __post_init__(self):
+        if not (np.isfinite(self.sign_deadband) and self.sign_deadband >= 0):
+            raise ExoIlcInputError(f"sign_deadband must be >= 0, got {self.sign_deadband!r}")
+        for name, allowed in _CHOICES.items():
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ExoIlcInputError(f"option {name!r} must be one of {allowed}, got {value!r}")
+
+    @staticmethod
+    def choices() -> dict[str, tuple[str, ...]]:
+        """Allowed values of every option (first: the default)."""
+        return dict(_CHOICES)
+
+
+def _sign_with_deadband(x: np.ndarray, tol: float) -> np.ndarray:
+    """sgn(x), 0 where |x| <= tol."""
+    return np.where(np.abs(x) > tol, np.sign(x), 0.0)
+
+
+def _per_joint(schedules, n: int, label: str) -> tuple[StepSchedule, ...]:
+    if isinstance(schedules, StepSchedule):
+        return (schedules,) * n
+    schedules = tuple(schedules)
+    if len(schedules) != n or not all(isinstance(s, StepSchedule) for s in schedules):
+        raise ExoIlcInputError(f"{label}: need one StepSchedule or {n} of them")
+    return schedules
+
+
+class SgnPDD2(LearningLaw):
+    """The paper's open-loop sgnPDD^2 law (eq. 12, 13, 21).
+
+    ``u_ff,k+1(t) = u_k(t) + sgn(e_k(t)) M + sgn(ed_k(t)) M' + sgn(edd_k(t)) M''`` with
+    ``M = M(|se_k|)``, ``M' = M'(|s ed_k|)``, ``M'' = M''(|s edd_k|)`` step functions of the
+    error sums of eq. (13), per joint. The paper writes the trial index so that the sums and
+    errors of trial k-1 build trial k's input; the feedback ``Kp e_k + Kv ed_k`` of the
+    current trial is added by the plant (see :class:`PDFeedback`).
+
+    Parameters
+    ----------
+    M, M1, M2 : StepSchedule or sequence of StepSchedule (one per joint)
+        The schedules M, M', M'' of eq. (21). Holes are filled by ``options.hole`` and the
+        boundary rule set by ``options.at_threshold``.
+    n : int
+        Number of joints.
+    options : SgnPDD2Options
+
+    Examples
+    --------
+    >>> M = StepSchedule((0.1, 0.5), (0.001, 0.005, 0.09))
+    >>> law = SgnPDD2(M, M, M, n=3)
+    >>> law.options.base
+    'total'
+    """
+
+    name = "sgn_pdd2"
+
+    def __init__(self, M, M1, M2, n: int = 3, options: SgnPDD2Options | None = None):
+        self.options = options or SgnPDD2Options()
+        self.n = n
+
+        def prep(s, label):
+            out = []
+            for sched in _per_joint(s, n, label):
+                sched = sched.with_boundary(self.options.at_threshold)
+                out.append(sched.filled(self.options.hole) if sched.has_hole else sched)
+            return tuple(out)
+
+        self.M, self.M1, self.M2 = prep(M, "M"), prep(M1, "M'"), prep(M2, "M''")
+
+    def initial(self, t, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+        """Zero, or the reference acceleration (option ``initial_input``)."""
+        qdd_ref = np.asarray(qdd_ref, dtype=float)
+        if self.options.initial_input == "reference":
+            return qdd_ref.copy()
+        return np.zeros_like(qdd_ref)
+
+    def gains(self, se, sed, sedd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Schedule values (M, M', M'') per joint for the error sums of one trial."""
+        se, sed, sedd = (np.abs(np.asarray(x, dtype=float)) for x in (se, sed, sedd))
+        if self.options.schedule_argument == "error_sum":
+            sed = sedd = se
+        m = np.array([s(x) for s, x in zip(self.M, se, strict=True)])
+        m1 = np.array([s(x) for s, x in zip(self.M1, sed, strict=True)])
+        m2 = np.array([s(x) for s, x in zip(self.M2, sedd, strict=True)])
+        return m, m1, m2
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Eq. (12)'s open-loop part from one trial's data."""
+        if trial.n != self.n:
+            raise ExoIlcInputError(f"law is for {self.n} joints, trial has {trial.n}")
+        o = self.options
+        e, ed, edd, se, sed, sedd = error_sums(trial, o.error_sum, o.acceleration)
+        m, m1, m2 = self.gains(se, sed, sedd)
+        base = trial.u if o.base == "total" else trial.u_ff
+        sgn = _sign_with_deadband
+        tol = o.sign_deadband
+        u_next = base + sgn(e, tol) * m + sgn(ed, tol) * m1 + sgn(edd, tol) * m2
+        info = {"se": se, "sed": sed, "sedd": sedd, "M": m, "M1": m1, "M2": m2}
+        return LearningUpdate(u_next, info)
+
+    def describe(self) -> dict:
+        def table(scheds):
+            return [{"thresholds": list(s.thresholds), "values": list(s.values)} for s in scheds]
+
+        return {
+            "name": self.name,
+            "options": {f.name: getattr(self.options, f.name) for f in fields(self.options)},
+            "M": table(self.M),
+            "M1": table(self.M1),
+            "M2": table(self.M2),
+        }

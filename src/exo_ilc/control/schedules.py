@@ -1,0 +1,120 @@
+"""Step-function gain schedules, the paper's M(|se|), M'(|s ed|), M''(|s edd|) (eq. 21, Fig. 5).
+
+A schedule is data: ascending thresholds and one value per band. The paper's table for M'
+leaves a band empty (0.2 < |se| < 0.5); such a hole is written as NaN and must be resolved
+by a documented rule before the schedule is used.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = ["StepSchedule", "AT_THRESHOLD", "HOLE_FILL"]
+
+#: Which band owns an argument exactly equal to a threshold.
+AT_THRESHOLD = ("upper", "lower")
+#: How a band left empty by the table (NaN) is filled: from the band below or above.
+HOLE_FILL = ("lower", "upper")
+
+
+@dataclass(frozen=True)
+class StepSchedule:
+    """A piecewise-constant function of a non-negative argument.
+
+    Parameters
+    ----------
+    thresholds : sequence of float
+        Strictly ascending band edges ``t_1 < ... < t_m``.
+    values : sequence of float
+        ``m + 1`` values: ``values[0]`` below ``t_1``, ``values[j]`` between ``t_j`` and
+        ``t_{j+1}``, ``values[m]`` above ``t_m``. NaN marks a band the source leaves empty.
+    at_threshold : {"upper", "lower"}
+        An argument equal to a threshold takes the value of the band above ("upper": the
+        paper's ``>=`` in the first row of each table) or below.
+
+    Examples
+    --------
+    >>> M = StepSchedule((0.1, 0.5), (0.001, 0.005, 0.09))
+    >>> M(np.array([0.05, 0.1, 0.3, 0.5, 2.0])).tolist()
+    [0.001, 0.005, 0.005, 0.09, 0.09]
+    """
+
+    thresholds: tuple[float, ...]
+    values: tuple[float, ...]
+    at_threshold: str = "upper"
+
+    def __post_init__(self):
+        th = tuple(float(x) for x in self.thresholds)
+        vals = tuple(float(x) for x in self.values)
+        object.__setattr__(self, "thresholds", th)
+        object.__setattr__(self, "values", vals)
+        if len(vals) != len(th) + 1:
+            raise ExoIlcInputError(
+                f"a step schedule with {len(th)} thresholds needs {len(th) + 1} values, "
+                f"got {len(vals)}"
+            )
+        if any(not math.isfinite(t) or t < 0 for t in th) or any(
+            b <= a for a, b in zip(th, th[1:], strict=False)
+        ):
+            raise ExoIlcInputError(f"thresholds must be finite, >= 0, ascending: {th}")
+        if any(math.isinf(v) or (not math.isnan(v) and v < 0) for v in vals):
+            raise ExoIlcInputError(f"schedule values must be finite and >= 0: {vals}")
+        if all(math.isnan(v) for v in vals):
+            raise ExoIlcInputError("a step schedule needs at least one value")
+        if self.at_threshold not in AT_THRESHOLD:
+            raise ExoIlcInputError(
+                f"at_threshold must be one of {AT_THRESHOLD}, got {self.at_threshold!r}"
+            )
+
+    @property
+    def has_hole(self) -> bool:
+        """Whether some band has no value (NaN)."""
+        return any(math.isnan(v) for v in self.values)
+
+    def filled(self, hole: str) -> StepSchedule:
+        """Resolve empty bands with the nearest defined band below ("lower") or above ("upper")."""
+        if hole not in HOLE_FILL:
+            raise ExoIlcInputError(f"hole fill must be one of {HOLE_FILL}, got {hole!r}")
+        vals = self.values
+        defined = [j for j, v in enumerate(vals) if not math.isnan(v)]
+        out = []
+        for j, v in enumerate(vals):
+            if not math.isnan(v):
+                out.append(v)
+                continue
+            below = [i for i in defined if i < j]
+            above = [i for i in defined if i > j]
+            # The nearest defined band on the chosen side; at an edge, the other side.
+            if hole == "lower":
+                src = below[-1] if below else above[0]
+            else:
+                src = above[0] if above else below[-1]
+            out.append(vals[src])
+        return StepSchedule(self.thresholds, tuple(out), self.at_threshold)
+
+    def with_boundary(self, at_threshold: str) -> StepSchedule:
+        """The same schedule with another boundary rule."""
+        return StepSchedule(self.thresholds, self.values, at_threshold)
+
+    def __call__(self, x) -> np.ndarray:
+        """Evaluate at ``x`` (any shape, >= 0); raises if ``x`` falls into an unfilled hole."""
+        x = np.asarray(x, dtype=float)
+        side = "right" if self.at_threshold == "upper" else "left"
+        band = np.searchsorted(np.asarray(self.thresholds), x, side=side)
+        out = np.asarray(self.values)[band]
+        if np.any(np.isnan(out)) and not np.any(np.isnan(x)):
+            raise ExoIlcInputError(
+                "the schedule has a band without a value (NaN); resolve it with filled()"
+            )
+        return out
+
+    @classmethod
+    def from_table(cls, thresholds: Sequence[float], values: Sequence[float], **kw):
+        """Same as the constructor; reads naturally next to a TOML table."""
+        return cls(tuple(thresholds), tuple(values), **kw)

@@ -1,0 +1,180 @@
+"""Reference trajectories q_d(t) sampled on a uniform grid.
+
+* :meth:`Reference.quintic` -- the paper's fifth-order polynomials (eq. 17): rest-to-rest,
+  zero end velocities and accelerations.
+* :meth:`Reference.from_arrays` -- any sampled motion; missing derivatives come from a
+  quintic smoothing-free interpolating spline (scipy).
+* :meth:`Reference.from_callable` -- a function of time returning q, or (q, qd, qdd).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = ["Reference", "time_grid", "quintic_coefficients"]
+
+
+def time_grid(duration: float, dt: float) -> np.ndarray:
+    """Uniform grid 0, dt, ..., T; ``T / dt`` must be an integer (within 1e-9)."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise ExoIlcInputError(f"duration T must be positive, got {duration!r}")
+    if not (math.isfinite(dt) and 0 < dt <= duration / 2):
+        raise ExoIlcInputError(f"sample time dt must be in (0, T/2], got {dt!r}")
+    steps = duration / dt
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        raise ExoIlcInputError(f"T = {duration} is not a whole number of samples dt = {dt}")
+    return np.linspace(0.0, duration, int(round(steps)) + 1)
+
+
+def quintic_coefficients(q0: float, qT: float, duration: float) -> np.ndarray:
+    """a0..a5 of the rest-to-rest quintic from q0 to qT over [0, T] (eq. 17)."""
+    d = qT - q0
+    T = duration
+    return np.array([q0, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4, 6 * d / T**5])
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A sampled reference q_d with its first two derivatives.
+
+    Attributes
+    ----------
+    t : (N,) array
+        Uniform grid from 0 to T.
+    q, qd, qdd : (N, n) arrays
+    name : str
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    name: str = "custom"
+
+    def __post_init__(self):
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 3:
+            raise ExoIlcInputError("reference time grid must be 1-D with at least 3 samples")
+        steps = np.diff(t)
+        if not np.allclose(steps, steps[0], rtol=1e-9, atol=0) or steps[0] <= 0:
+            raise ExoIlcInputError("reference time grid must be uniform and ascending")
+        if abs(t[0]) > 1e-12:
+            raise ExoIlcInputError(f"reference time grid must start at 0, starts at {t[0]}")
+        object.__setattr__(self, "t", t)
+        for name in ("q", "qd", "qdd"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.ndim == 1:
+                a = a[:, None]
+            if a.ndim != 2 or a.shape[0] != t.size:
+                raise ExoIlcInputError(
+                    f"reference {name} must have shape ({t.size}, n), got {np.shape(a)}"
+                )
+            if not np.all(np.isfinite(a)):
+                raise ExoIlcInputError(f"reference {name} contains NaN or Inf")
+            object.__setattr__(self, name, a)
+        if not (self.q.shape == self.qd.shape == self.qdd.shape):
+            raise ExoIlcInputError("reference q, qd, qdd must have the same shape")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.q.shape[1]
+
+    @property
+    def dt(self) -> float:
+        """Sample time (s)."""
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def duration(self) -> float:
+        """T (s)."""
+        return float(self.t[-1])
+
+    @classmethod
+    def quintic(cls, q_final, duration: float = 5.0, dt: float = 1e-3, q_initial=None):
+        """The paper's reference (eq. 17): quintic rest-to-rest motions.
+
+        Parameters
+        ----------
+        q_final : (n,) array_like
+            q_d(T), default in the paper (pi/2, pi/4, pi/6).
+        duration : float
+            T (s), default 5.
+        dt : float
+            Sample time (s), default 1 ms.
+        q_initial : (n,) array_like, optional
+            q_d(0), default zeros.
+
+        Returns
+        -------
+        Reference
+
+        Examples
+        --------
+        >>> ref = Reference.quintic([np.pi / 2, np.pi / 4, np.pi / 6])
+        >>> ref.q.shape, round(float(ref.q[-1, 0]), 6)
+        ((5001, 3), 1.570796)
+        """
+        t = time_grid(duration, dt)
+        qT = np.atleast_1d(np.asarray(q_final, dtype=float))
+        q0 = np.zeros_like(qT) if q_initial is None else np.asarray(q_initial, float)
+        if q0.shape != qT.shape or qT.ndim != 1:
+            raise ExoIlcInputError("q_initial and q_final must be 1-D of the same length")
+        coeffs = np.stack([quintic_coefficients(a, b, duration) for a, b in zip(q0, qT)], 1)
+        powers = t[:, None] ** np.arange(6)[None, :]
+        q = powers @ coeffs
+        d1 = np.arange(1, 6) * (t[:, None] ** np.arange(0, 5))
+        d2 = np.arange(2, 6) * np.arange(1, 5) * (t[:, None] ** np.arange(0, 4))
+        return cls(t, q, d1 @ coeffs[1:], d2 @ coeffs[2:], name="quintic")
+
+    @classmethod
+    def from_arrays(cls, t, q, qd=None, qdd=None, name: str = "sampled"):
+        """A reference from sampled arrays; missing derivatives from a quintic spline.
+
+        Parameters
+        ----------
+        t : (N,) array_like
+            Uniform grid starting at 0.
+        q : (N, n) array_like
+        qd, qdd : (N, n) array_like, optional
+        """
+        t = np.asarray(t, dtype=float)
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            q = q[:, None]
+        if t.ndim != 1 or q.shape[0] != t.size:
+            raise ExoIlcInputError(f"reference q must have shape ({t.size}, n), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ExoIlcInputError("reference q contains NaN or Inf")
+        if qd is None or qdd is None:
+            spline = make_interp_spline(t, q, k=5)
+            qd = spline.derivative(1)(t) if qd is None else qd
+            qdd = spline.derivative(2)(t) if qdd is None else qdd
+        return cls(t, q, qd, qdd, name=name)
+
+    @classmethod
+    def from_callable(cls, func: Callable, duration: float = 5.0, dt: float = 1e-3, name="f"):
+        """A reference from ``func(t)`` evaluated on the grid (t is the (N,) array).
+
+        ``func`` returns q of shape (N, n), or a tuple (q, qd, qdd).
+        """
+        t = time_grid(duration, dt)
+        out = func(t)
+        if isinstance(out, tuple):
+            if len(out) != 3:
+                raise ExoIlcInputError("a reference function returns q or (q, qd, qdd)")
+            return cls(t, *out, name=name)
+        return cls.from_arrays(t, out, name=name)
+
+    def resampled(self, dt: float) -> Reference:
+        """The same motion on another grid (spline interpolation of q, qd, qdd)."""
+        t = time_grid(self.duration, dt)
+        parts = [make_interp_spline(self.t, x, k=3)(t) for x in (self.q, self.qd, self.qdd)]
+        return Reference(t, *parts, name=self.name)

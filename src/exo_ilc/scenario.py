@@ -1,0 +1,333 @@
+"""Scenarios as data: the paper's values in a TOML file shipped with the package.
+
+:func:`load_scenario` reads the shipped ``scenarios/paper.toml``, overrides it key by key with
+a user's file, and validates every key (unknown keys, wrong types and out-of-range values are
+errors that name the file and the key). :class:`Scenario` builds the objects of a run from it:
+reference, feedback, law, disturbance, plants.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from exo_ilc.control.ilc import PDFeedback, SgnPDD2, SgnPDD2Options
+from exo_ilc.control.schedules import StepSchedule
+from exo_ilc.disturbance import Disturbance
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.reference import Reference
+
+__all__ = ["load_scenario", "Scenario", "PAPER_SCENARIO", "N_JOINTS"]
+
+N_JOINTS = 3
+PAPER_SCENARIO = "paper.toml"
+
+
+# --------------------------------------------------------------------------- validators
+def _where(path: tuple[str, ...]) -> str:
+    return ".".join(path)
+
+
+def _number(lo=-math.inf, hi=math.inf, integer=False, open_lo=False):
+    def check(value, path):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ExoIlcInputError(f"{_where(path)}: expected a number, got {value!r}")
+        if integer and not isinstance(value, int):
+            raise ExoIlcInputError(f"{_where(path)}: expected an integer, got {value!r}")
+        if not math.isfinite(value) or value < lo or value > hi or (open_lo and value == lo):
+            rng = f"{'(' if open_lo else '['}{lo}, {hi}]"
+            raise ExoIlcInputError(f"{_where(path)}: {value!r} is outside {rng}")
+        return value
+
+    return check
+
+
+def _vector(length=None, lo=-math.inf, hi=math.inf, allow_nan=False, integer=False, minlen=1):
+    item = _number(lo, hi, integer=integer)
+
+    def check(value, path):
+        if not isinstance(value, list):
+            raise ExoIlcInputError(f"{_where(path)}: expected a list, got {value!r}")
+        if length is not None and len(value) != length:
+            raise ExoIlcInputError(f"{_where(path)}: expected {length} entries, got {len(value)}")
+        if len(value) < minlen:
+            raise ExoIlcInputError(f"{_where(path)}: expected at least {minlen} entries")
+        out = []
+        for i, v in enumerate(value):
+            if allow_nan and isinstance(v, float) and math.isnan(v):
+                out.append(v)
+            else:
+                out.append(item(v, (*path[:-1], f"{path[-1]}[{i}]")))
+        return out
+
+    return check
+
+
+def _choice(*options):
+    def check(value, path):
+        if value not in options:
+            raise ExoIlcInputError(f"{_where(path)}: {value!r} is not one of {list(options)}")
+        return value
+
+    return check
+
+
+def _string(value, path):
+    if not isinstance(value, str):
+        raise ExoIlcInputError(f"{_where(path)}: expected a string, got {value!r}")
+    return value
+
+
+def _boolean(value, path):
+    if not isinstance(value, bool):
+        raise ExoIlcInputError(f"{_where(path)}: expected true or false, got {value!r}")
+    return value
+
+
+def _terms(value, path):
+    if not isinstance(value, list):
+        raise ExoIlcInputError(f"{_where(path)}: expected a list of term tables")
+    Disturbance([value], where=_where(path[:-1]))  # validates and names the key
+    return value
+
+
+def _plants(value, path):
+    if not isinstance(value, list) or not value:
+        raise ExoIlcInputError(f"{_where(path)}: expected a non-empty list of plant names")
+    for v in value:
+        _choice("linearized", "nonlinear")(v, path)
+    if len(set(value)) != len(value):
+        raise ExoIlcInputError(f"{_where(path)}: a plant is listed twice")
+    return value
+
+
+_OPTIONS = SgnPDD2Options.choices()
+_SCHEDULE = {"thresholds": _vector(lo=0.0), "values": _vector(lo=0.0, allow_nan=True)}
+
+SCHEMA = {
+    "run": {
+        "iterations": _number(1, 100_000, integer=True),
+        "duration": _number(0.0, 3600.0, open_lo=True),
+        "dt": _number(0.0, 1.0, open_lo=True),
+        "tolerance": _number(0.0, 10.0, open_lo=True),
+        "keep_iterations": _vector(lo=1, integer=True, minlen=0),
+        "plants": _plants,
+    },
+    "arm": {
+        "body_mass": _number(20.0, 250.0),
+        "height": _number(1.0, 2.3),
+        "table": _choice("winter", "de_leva"),
+        "sex": _choice("", "male", "female"),
+        "urdf": _string,
+    },
+    "reference": {
+        "type": _choice("quintic", "file"),
+        "q_initial": _vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
+        "q_final": _vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
+        "file": _string,
+    },
+    "feedback": {
+        "kp": _vector(N_JOINTS, 0.0, 1e6),
+        "kv": _vector(N_JOINTS, 0.0, 1e6),
+    },
+    "law": {
+        "type": _choice("sgn_pdd2"),
+        **{name: _choice(*allowed) for name, allowed in _OPTIONS.items()},
+        "sign_deadband": _number(0.0, 1.0),
+        "M": _SCHEDULE,
+        "M1": _SCHEDULE,
+        "M2": _SCHEDULE,
+    },
+    "disturbance": {f"joint{j + 1}": _terms for j in range(N_JOINTS)},
+    "nonlinear": {
+        "patient_mass_factor": _number(0.1, 10.0),
+        "patient_length_factor": _number(0.5, 2.0),
+        "saturate": _boolean,
+        "with_disturbance": _boolean,
+    },
+    "initial_state": {"q_offset": _vector(N_JOINTS, -1.0, 1.0)},
+    "safety": {
+        "max_abs_q": _number(0.0, 1e6, open_lo=True),
+        "max_abs_qd": _number(0.0, 1e6, open_lo=True),
+    },
+}
+
+
+def _validate(data, schema, path, source: str):
+    if not isinstance(data, dict):
+        raise ExoIlcInputError(f"{source}: [{_where(path)}] must be a table")
+    out = {}
+    for key, value in data.items():
+        if key not in schema:
+            known = ", ".join(sorted(schema))
+            where = _where((*path, key))
+            raise ExoIlcInputError(f"{source}: unknown key {where!r} (known here: {known})")
+        check = schema[key]
+        if isinstance(check, dict):
+            out[key] = _validate(value, check, (*path, key), source)
+        else:
+            try:
+                out[key] = check(value, (*path, key))
+            except ExoIlcInputError as exc:
+                raise ExoIlcInputError(f"{source}: {exc}") from None
+    return out
+
+
+def _merge(base: dict, override: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ExoIlcInputError(f"scenario file not found: {str(path)!r}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ExoIlcInputError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """The paper's scenario, overridden key by key by the file at ``path`` if given.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A TOML file with any subset of the keys of the shipped ``paper.toml``.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ExoIlcInputError
+        Naming the file and the key: unknown keys, wrong types, values out of range.
+    """
+    shipped = resources.files("exo_ilc") / "scenarios" / PAPER_SCENARIO
+    with shipped.open("rb") as fh:
+        base = tomllib.load(fh)
+    base = _validate(base, SCHEMA, (), PAPER_SCENARIO)
+    source = PAPER_SCENARIO
+    if path is not None:
+        path = Path(path)
+        user = _validate(_read_toml(path), SCHEMA, (), str(path))
+        base = _merge(base, user)
+        source = str(path)
+    return Scenario(base, source, Path(path).parent if path is not None else None)
+
+
+@dataclass
+class Scenario:
+    """A validated scenario and the objects it describes.
+
+    Attributes
+    ----------
+    config : dict
+        The full configuration (the paper's values overridden by the user's).
+    source : str
+        Where it came from.
+    base_dir : Path or None
+        Folder relative file names (reference file, URDF) are resolved from.
+    """
+
+    config: dict
+    source: str = PAPER_SCENARIO
+    base_dir: Path | None = None
+
+    def __post_init__(self):
+        run = self.config["run"]
+        steps = run["duration"] / run["dt"]
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise ExoIlcInputError(
+                f"{self.source}: run.duration = {run['duration']} is not a whole number of "
+                f"run.dt = {run['dt']}"
+            )
+        law = self.config["law"]
+        for key in ("M", "M1", "M2"):
+            try:
+                StepSchedule.from_table(law[key]["thresholds"], law[key]["values"])
+            except ExoIlcInputError as exc:
+                raise ExoIlcInputError(f"{self.source}: law.{key}: {exc}") from None
+        arm = self.config["arm"]
+        if arm["table"] == "de_leva" and arm["sex"] == "":
+            raise ExoIlcInputError(f"{self.source}: arm.sex: de Leva's table needs male/female")
+        if self.config["reference"]["type"] == "file" and not self.config["reference"]["file"]:
+            raise ExoIlcInputError(f"{self.source}: reference.file: needed by type = 'file'")
+
+    # ------------------------------------------------------------------ builders
+    def _resolve(self, name: str) -> Path:
+        p = Path(name)
+        return p if p.is_absolute() or self.base_dir is None else self.base_dir / p
+
+    @property
+    def iterations(self) -> int:
+        """K."""
+        return int(self.config["run"]["iterations"])
+
+    @property
+    def tolerance(self) -> float:
+        """Tracking tolerance (rad)."""
+        return float(self.config["run"]["tolerance"])
+
+    def reference(self) -> Reference:
+        """q_d on the scenario's grid."""
+        cfg, run = self.config["reference"], self.config["run"]
+        if cfg["type"] == "quintic":
+            return Reference.quintic(cfg["q_final"], run["duration"], run["dt"], cfg["q_initial"])
+        path = self._resolve(cfg["file"])
+        try:
+            table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise ExoIlcInputError(f"reference.file {str(path)!r}: cannot read it: {exc}") from None
+        if table.shape[1] != N_JOINTS + 1:
+            raise ExoIlcInputError(
+                f"reference.file {str(path)!r}: expected columns t, q1..q{N_JOINTS}, "
+                f"got {table.shape[1]} columns"
+            )
+        ref = Reference.from_arrays(table[:, 0], table[:, 1:], name=path.stem)
+        return ref if math.isclose(ref.dt, run["dt"], rel_tol=1e-9) else ref.resampled(run["dt"])
+
+    def feedback(self) -> PDFeedback:
+        """Kp, Kv of eq. (20)."""
+        return PDFeedback(self.config["feedback"]["kp"], self.config["feedback"]["kv"])
+
+    def law(self) -> SgnPDD2:
+        """The learning law with its options."""
+        cfg = self.config["law"]
+        options = SgnPDD2Options(
+            **{name: cfg[name] for name in _OPTIONS}, sign_deadband=cfg["sign_deadband"]
+        )
+        sched = {
+            key: StepSchedule.from_table(cfg[key]["thresholds"], cfg[key]["values"])
+            for key in ("M", "M1", "M2")
+        }
+        return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=N_JOINTS, options=options)
+
+    def disturbance(self) -> Disturbance:
+        """eta(t) of eq. (19)."""
+        cfg = self.config["disturbance"]
+        return Disturbance([cfg.get(f"joint{j + 1}", []) for j in range(N_JOINTS)])
+
+    def arm_parameters(self):
+        """The nominal arm's parameters (None when a URDF file is given)."""
+        from exo_ilc.arm import arm_from_anthropometry
+
+        cfg = self.config["arm"]
+        if cfg["urdf"]:
+            return None
+        return arm_from_anthropometry(
+            cfg["body_mass"], cfg["height"], sex=cfg["sex"] or None, table=cfg["table"]
+        )

@@ -1,0 +1,174 @@
+"""The learning loop: K trials of plant + feedback, the law updating the feedforward between.
+
+:func:`run_learning` keeps per-iteration records (max |e_i|, RMS e_i, |se_i|, the M values,
+peak |u_i|) and the full signals of chosen iterations. A trial that diverges stops the loop;
+the records so far are kept and the reason is stated in :attr:`LearningRun.stopped`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from exo_ilc.control.ilc import LearningLaw, PDFeedback, TrialData
+from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
+from exo_ilc.reference import Reference
+from exo_ilc.sim.plants import Plant
+
+__all__ = ["LearningRun", "run_learning", "RECORD_KEYS"]
+
+#: Per-iteration, per-joint records of a run.
+RECORD_KEYS = (
+    "max_abs_error",
+    "rms_error",
+    "abs_error_sum",
+    "M",
+    "M1",
+    "M2",
+    "peak_abs_input",
+)
+
+
+@dataclass
+class LearningRun:
+    """What a learning run leaves behind.
+
+    Attributes
+    ----------
+    plant : str
+        Plant name.
+    law : str
+        Law name.
+    records : dict of str to (K, n) arrays
+        One row per completed iteration, keys :data:`RECORD_KEYS`. ``abs_error_sum`` is the
+        law's |se| (eq. 13 in the law's convention), or |sum e dt| for laws without one;
+        ``M``, ``M1``, ``M2`` are the schedule values the trial's error sums select
+        (NaN for laws without schedules).
+    saturated_samples : (K,) int array
+    trials : dict of int to TrialData
+        Full signals of the kept iterations (1-based).
+    torques : dict of int to (N, n) arrays
+        Joint torques of the kept iterations (nonlinear plant).
+    stopped : str or None
+        Why the run stopped early, if it did.
+    """
+
+    plant: str
+    law: str
+    records: dict = field(default_factory=dict)
+    saturated_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    trials: dict = field(default_factory=dict)
+    torques: dict = field(default_factory=dict)
+    stopped: str | None = None
+
+    @property
+    def iterations(self) -> int:
+        """Completed iterations."""
+        return len(self.records.get("max_abs_error", ()))
+
+    def first_within(self, tolerance: float) -> list[int | None]:
+        """Per joint, the first iteration whose max |e| is within ``tolerance`` (or None)."""
+        err = self.records["max_abs_error"]
+        out = []
+        for j in range(err.shape[1]):
+            hits = np.flatnonzero(err[:, j] <= tolerance)
+            out.append(int(hits[0]) + 1 if hits.size else None)
+        return out
+
+
+def run_learning(
+    plant: Plant,
+    law: LearningLaw,
+    feedback: PDFeedback,
+    reference: Reference,
+    iterations: int,
+    keep: Iterable[int] = (),
+    initial_offset=None,
+    eta_for: Callable[[int], np.ndarray] | None = None,
+    offset_for: Callable[[int], np.ndarray] | None = None,
+    measure: Callable[[int, TrialData], TrialData] | None = None,
+    progress: bool | str = False,
+) -> LearningRun:
+    """Run K iterations of open-closed ILC.
+
+    Parameters
+    ----------
+    plant : Plant
+    law : LearningLaw
+    feedback : PDFeedback
+        Current-trial feedback (inside the plant's loop).
+    reference : Reference
+    iterations : int
+        K >= 1.
+    keep : iterable of int
+        Iterations (1-based) whose full signals are kept; the first and last always are.
+    initial_offset : (n,) array_like, optional
+        Offset added to q_d(0) at the start of every trial (default none: assumption A3).
+    eta_for : callable, optional
+        ``eta_for(k)`` gives the disturbance samples of iteration k (trial-varying
+        disturbances); default the plant's own.
+    offset_for : callable, optional
+        ``offset_for(k)`` gives the initial position offset of iteration k (overrides
+        ``initial_offset``).
+    measure : callable, optional
+        ``measure(k, data)`` returns what the learning law sees (e.g. with sensor noise);
+        records are computed from the true data.
+    progress : bool or str
+        Show a progress bar (a string is used as its label).
+
+    Returns
+    -------
+    LearningRun
+    """
+    if not isinstance(iterations, int | np.integer) or iterations < 1:
+        raise ExoIlcInputError(f"iterations must be a positive integer, got {iterations!r}")
+    keep = {int(k) for k in keep} | {1, int(iterations)}
+    n, dt = reference.n, reference.dt
+    offset = np.zeros(n) if initial_offset is None else np.asarray(initial_offset, float)
+    if offset.shape != (n,):
+        raise ExoIlcInputError(f"initial offset must have shape ({n},), got {offset.shape}")
+    run = LearningRun(plant=plant.name, law=law.name)
+    rows = {key: [] for key in RECORD_KEYS}
+    saturated = []
+    u_ff = law.initial(reference.t, reference.q, reference.qd, reference.qdd)
+    label = progress if isinstance(progress, str) else f"{law.name} on {plant.name}"
+    bar = tqdm(range(1, iterations + 1), desc=label, disable=not progress, leave=False)
+    for k in bar:
+        off = offset if offset_for is None else np.asarray(offset_for(k), float)
+        x0 = (reference.q[0] + off, reference.qd[0].copy())
+        eta = None if eta_for is None else eta_for(k)
+        try:
+            result = plant.run_trial(u_ff, reference, feedback, x0=x0, eta=eta)
+        except SimulationDiverged as exc:
+            run.stopped = f"iteration {k}: {exc}"
+            break
+        except KeyboardInterrupt:
+            run.stopped = f"interrupted by the user during iteration {k}"
+            break
+        data = result.data
+        seen = data if measure is None else measure(k, data)
+        update = law.update(seen)
+        e = data.e
+        rows["max_abs_error"].append(np.abs(e).max(axis=0))
+        rows["rms_error"].append(np.sqrt(np.mean(e**2, axis=0)))
+        se = update.info.get("se")
+        rows["abs_error_sum"].append(np.abs(se if se is not None else e.sum(axis=0) * dt))
+        for key in ("M", "M1", "M2"):
+            rows[key].append(np.asarray(update.info.get(key, np.full(n, np.nan)), float))
+        rows["peak_abs_input"].append(np.abs(data.u).max(axis=0))
+        saturated.append(result.saturated_samples)
+        if k in keep:
+            run.trials[k] = data
+            if result.torque is not None:
+                run.torques[k] = result.torque
+        u_ff = update.u_ff
+        if not np.all(np.isfinite(u_ff)):
+            run.stopped = f"iteration {k}: the law produced a non-finite feedforward"
+            break
+    bar.close()
+    run.records = {key: np.array(v).reshape(-1, n) for key, v in rows.items()}
+    run.saturated_samples = np.array(saturated, dtype=int)
+    return run

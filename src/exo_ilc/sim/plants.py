@@ -1,0 +1,335 @@
+"""Plants that run one trial: the paper's linearized model and the full nonlinear arm.
+
+Both are sampled-data loops with sample time dt: at every sample t_k the PD feedback is
+computed from the measured state and, with the learned feedforward u_ff[k] and the
+disturbance eta(t_k), held over [t_k, t_k+1) (zero-order hold).
+
+* :class:`LinearizedPlant` -- eq. (18): ``qdd = u + eta`` per joint. Its closed loop is
+  linear, so one trial is an exact discretization evaluated with ``scipy.signal.lfilter``
+  (no per-sample Python loop).
+* :class:`NonlinearPlant` -- Pinocchio forward dynamics (ABA) of the URDF arm under gravity,
+  fixed-step RK4, with the computed-torque inner loop of eq. (9) evaluated at every RK4
+  stage from a nominal model that may differ from the plant. eta enters as a
+  generalized-acceleration disturbance. With nominal == plant the acceleration is exactly
+  u + eta and constant over a step, which RK4 integrates exactly: the two plants then agree
+  to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+from scipy.signal import lfilter
+
+from exo_ilc.control.ilc import PDFeedback, TrialData
+from exo_ilc.disturbance import Disturbance
+from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
+from exo_ilc.reference import Reference
+
+__all__ = ["TrialResult", "Plant", "LinearizedPlant", "NonlinearPlant", "StateBound"]
+
+
+@dataclass(frozen=True)
+class StateBound:
+    """Bounds a trial's state must stay within; beyond them the trial stops.
+
+    Attributes
+    ----------
+    max_abs_q : float
+        rad (default 20: several turns, never reached by a sane motion).
+    max_abs_qd : float
+        rad/s.
+    """
+
+    max_abs_q: float = 20.0
+    max_abs_qd: float = 200.0
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial's data plus what only a plant knows.
+
+    Attributes
+    ----------
+    data : TrialData
+    torque : (N, n) array or None
+        Joint torques v (nonlinear plant only).
+    saturated_samples : int
+        Samples at which a torque was clipped at the effort limit.
+    """
+
+    data: TrialData
+    torque: np.ndarray | None = None
+    saturated_samples: int = 0
+
+
+def _x0(reference: Reference, x0):
+    if x0 is None:
+        return reference.q[0].copy(), reference.qd[0].copy()
+    q0, qd0 = (np.asarray(x, dtype=float) for x in x0)
+    if q0.shape != (reference.n,) or qd0.shape != (reference.n,):
+        raise ExoIlcInputError(f"initial state must be two arrays of shape ({reference.n},)")
+    return q0, qd0
+
+
+def _check_inputs(plant_n: int, u_ff, reference: Reference, feedback: PDFeedback, eta):
+    u_ff = np.asarray(u_ff, dtype=float)
+    if reference.n != plant_n:
+        raise ExoIlcInputError(f"reference has {reference.n} joints, the plant {plant_n}")
+    if u_ff.shape != reference.q.shape:
+        raise ExoIlcInputError(f"feedforward must have shape {reference.q.shape}, got {u_ff.shape}")
+    if not np.all(np.isfinite(u_ff)):
+        raise ExoIlcInputError("feedforward contains NaN or Inf")
+    if feedback.kp.shape != (plant_n,):
+        raise ExoIlcInputError(f"feedback gains are for {feedback.kp.size} joints, need {plant_n}")
+    if eta is not None and np.shape(eta) != reference.q.shape:
+        raise ExoIlcInputError(f"eta must have shape {reference.q.shape}, got {np.shape(eta)}")
+    return u_ff
+
+
+def _first_violation(q, qd, bound: StateBound):
+    bad = (
+        ~np.isfinite(q).all(axis=1)
+        | ~np.isfinite(qd).all(axis=1)
+        | (np.abs(q).max(axis=1) > bound.max_abs_q)
+        | (np.abs(qd).max(axis=1) > bound.max_abs_qd)
+    )
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else None
+
+
+class Plant(ABC):
+    """A system that runs one trial of the closed loop (feedback inside, feedforward given)."""
+
+    #: Name used in records ("linearized", "nonlinear").
+    name: str = "plant"
+    n: int
+    disturbance: Disturbance
+    bound: StateBound
+
+    @abstractmethod
+    def run_trial(
+        self,
+        u_ff: np.ndarray,
+        reference: Reference,
+        feedback: PDFeedback,
+        x0=None,
+        eta: np.ndarray | None = None,
+    ) -> TrialResult:
+        """Run one trial.
+
+        Parameters
+        ----------
+        u_ff : (N, n) array
+            Learned feedforward (rad/s^2).
+        reference : Reference
+        feedback : PDFeedback
+        x0 : (q0, qd0), optional
+            Initial state; default the reference's (assumption A3, eq. 16).
+        eta : (N, n) array, optional
+            Disturbance samples for this trial; default ``self.disturbance(reference.t)``.
+
+        Returns
+        -------
+        TrialResult
+
+        Raises
+        ------
+        SimulationDiverged
+            When the state turns NaN/Inf or leaves ``self.bound``.
+        """
+
+    def describe(self) -> dict:
+        """Configuration for run records."""
+        return {"name": self.name}
+
+
+@lru_cache(maxsize=64)
+def _closed_loop_filters(dt: float, kp: float, kv: float):
+    """Transfer functions of the ZOH sampled-data PD loop of one joint of eq. (18).
+
+    x = (q, qd), x+ = F x + G w with F = Phi - Gamma [kp, kv], G = Gamma, where Phi and
+    Gamma discretize the double integrator exactly, and w = u_ff + kp q_d + kv qd_d + eta.
+    """
+    phi = np.array([[1.0, dt], [0.0, 1.0]])
+    gamma = np.array([dt * dt / 2, dt])
+    F = phi - np.outer(gamma, [kp, kv])
+    a = np.array([1.0, -(F[0, 0] + F[1, 1]), F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]])
+    g1, g2 = gamma
+    b_q = np.array([0.0, g1, F[0, 1] * g2 - F[1, 1] * g1])
+    b_v = np.array([0.0, g2, F[1, 0] * g1 - F[0, 0] * g2])
+    return F, a, b_q, b_v
+
+
+class LinearizedPlant(Plant):
+    """The feedback-linearized arm of eq. (18), ``qdd_j = u_j + eta_j``, simulated exactly.
+
+    Parameters
+    ----------
+    n : int
+        Number of joints.
+    disturbance : Disturbance, optional
+        eta(t) of eq. (19); default none.
+    bound : StateBound, optional
+
+    Notes
+    -----
+    Each joint's closed loop is a second-order discrete system driven by
+    ``w = u_ff + Kp q_d + Kv qd_d + eta``; q and qd come out of two IIR filters
+    (``scipy.signal.lfilter``) whose initial conditions encode x0. Exact for ZOH inputs.
+    """
+
+    name = "linearized"
+
+    def __init__(self, n: int = 3, disturbance: Disturbance | None = None, bound=None):
+        self.n = n
+        self.disturbance = disturbance if disturbance is not None else Disturbance.zero(n)
+        if self.disturbance.n != n:
+            raise ExoIlcInputError(f"disturbance is for {self.disturbance.n} joints, need {n}")
+        self.bound = bound or StateBound()
+
+    def run_trial(self, u_ff, reference, feedback, x0=None, eta=None) -> TrialResult:
+        u_ff = _check_inputs(self.n, u_ff, reference, feedback, eta)
+        eta = self.disturbance(reference.t) if eta is None else np.asarray(eta, float)
+        q0, qd0 = _x0(reference, x0)
+        kp, kv = feedback.kp, feedback.kv
+        w = u_ff + kp * reference.q + kv * reference.qd + eta
+        q = np.empty_like(w)
+        qd = np.empty_like(w)
+        for j in range(self.n):
+            F, a, b_q, b_v = _closed_loop_filters(reference.dt, float(kp[j]), float(kv[j]))
+            x = np.array([q0[j], qd0[j]])
+            Fx = F @ x
+            # Transposed direct form II states that reproduce the free response C F^k x0.
+            q[:, j] = lfilter(b_q, a, w[:, j], zi=[x[0], Fx[0] + a[1] * x[0]])[0]
+            qd[:, j] = lfilter(b_v, a, w[:, j], zi=[x[1], Fx[1] + a[1] * x[1]])[0]
+        bad = _first_violation(q, qd, self.bound)
+        if bad is not None:
+            raise SimulationDiverged(
+                f"{self.name} plant: state left its bound (|q| <= {self.bound.max_abs_q} rad, "
+                f"|qd| <= {self.bound.max_abs_qd} rad/s) or turned non-finite at "
+                f"t = {reference.t[bad]:.4f} s",
+                sample=bad,
+            )
+        u = u_ff + feedback(reference.q - q, reference.qd - qd)
+        data = TrialData(
+            reference.t, q, qd, u + eta, u, u_ff, reference.q, reference.qd, reference.qdd
+        )
+        return TrialResult(data)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "disturbance": self.disturbance.describe()}
+
+
+class NonlinearPlant(Plant):
+    """The URDF arm under gravity, Pinocchio ABA, RK4, computed torque from a nominal model.
+
+    Parameters
+    ----------
+    plant : ArmModel
+        The real arm (e.g. the patient's).
+    nominal : ArmModel, optional
+        The controller's model; default the plant itself (perfect linearization).
+    disturbance : Disturbance, optional
+        eta(t), added to the generalized acceleration.
+    saturate : bool
+        Clip the torques at the plant's URDF effort limits.
+    bound : StateBound, optional
+    """
+
+    name = "nonlinear"
+
+    def __init__(
+        self,
+        plant: ArmModel,
+        nominal: ArmModel | None = None,
+        disturbance: Disturbance | None = None,
+        saturate: bool = False,
+        bound: StateBound | None = None,
+    ):
+        self.plant = plant
+        self.nominal = nominal if nominal is not None else plant
+        self.n = plant.nq
+        if self.nominal.nq != self.n:
+            raise ExoIlcInputError(f"nominal model has {self.nominal.nq} joints, plant {self.n}")
+        self.disturbance = disturbance if disturbance is not None else Disturbance.zero(self.n)
+        if self.disturbance.n != self.n:
+            raise ExoIlcInputError(f"disturbance is for {self.disturbance.n} joints, need {self.n}")
+        self.saturate = saturate
+        self.bound = bound or StateBound()
+
+    def run_trial(self, u_ff, reference, feedback, x0=None, eta=None) -> TrialResult:
+        u_ff = _check_inputs(self.n, u_ff, reference, feedback, eta)
+        eta = self.disturbance(reference.t) if eta is None else np.asarray(eta, float)
+        q, qd = _x0(reference, x0)
+        N, n = u_ff.shape
+        h = reference.dt
+        h2, h6, hh6 = h / 2, h / 6, h * h / 6
+        P, Pd = self.plant.model, self.plant.model.createData()
+        Nm, Nd = self.nominal.model, self.nominal.model.createData()
+        kp, kv = feedback.kp, feedback.kv
+        qr, qdr = reference.q, reference.qd
+        rnea, aba = pin.rnea, pin.aba
+        limit = np.array(P.effortLimit) if self.saturate else None
+        clip = np.clip
+        Q = np.empty((N, n))
+        QD = np.empty((N, n))
+        QDD = np.empty((N, n))
+        U = np.empty((N, n))
+        V = np.empty((N, n))
+        saturated = 0
+        max_q, max_qd = self.bound.max_abs_q, self.bound.max_abs_qd
+        for k in range(N):
+            u = u_ff[k] + kp * (qr[k] - q) + kv * (qdr[k] - qd)
+            et = eta[k]
+            v = rnea(Nm, Nd, q, qd, u)
+            if limit is not None:
+                vc = clip(v, -limit, limit)
+                saturated += bool((vc != v).any())
+                v = vc
+            a1 = aba(P, Pd, q, qd, v) + et
+            Q[k], QD[k], QDD[k], U[k], V[k] = q, qd, a1, u, v
+            if k == N - 1:
+                break
+            # RK4 with u and eta held over the step; computed torque at every stage.
+            qd2 = qd + h2 * a1
+            q2 = q + h2 * qd
+            v = rnea(Nm, Nd, q2, qd2, u)
+            a2 = aba(P, Pd, q2, qd2, v if limit is None else clip(v, -limit, limit)) + et
+            qd3 = qd + h2 * a2
+            q3 = q2 + (h * h2 / 2) * a1
+            v = rnea(Nm, Nd, q3, qd3, u)
+            a3 = aba(P, Pd, q3, qd3, v if limit is None else clip(v, -limit, limit)) + et
+            qd4 = qd + h * a3
+            q4 = q + h * qd + (h * h2) * a2
+            v = rnea(Nm, Nd, q4, qd4, u)
+            a4 = aba(P, Pd, q4, qd4, v if limit is None else clip(v, -limit, limit)) + et
+            q = q + h * qd + hh6 * (a1 + a2 + a3)
+            qd = qd + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            s = abs(q).max()
+            sd = abs(qd).max()
+            if not (s <= max_q and sd <= max_qd) or math.isnan(s + sd):
+                raise SimulationDiverged(
+                    f"{self.name} plant: state left its bound (|q| <= {max_q} rad, "
+                    f"|qd| <= {max_qd} rad/s) or turned non-finite at "
+                    f"t = {reference.t[k + 1]:.4f} s",
+                    sample=k + 1,
+                )
+        data = TrialData(reference.t, Q, QD, QDD, U, u_ff, qr, qdr, reference.qdd)
+        return TrialResult(data, torque=V, saturated_samples=saturated)
+
+    def describe(self) -> dict:
+        return {
+            "name": self.name,
+            "plant_urdf": str(self.plant.urdf_path),
+            "plant_masses": [float(i.mass) for i in self.plant.model.inertias[1:]],
+            "nominal_masses": [float(i.mass) for i in self.nominal.model.inertias[1:]],
+            "saturate": self.saturate,
+            "disturbance": self.disturbance.describe(),
+        }

@@ -127,7 +127,9 @@ class Reference:
         q0 = np.zeros_like(qT) if q_initial is None else np.asarray(q_initial, float)
         if q0.shape != qT.shape or qT.ndim != 1:
             raise ExoIlcInputError("q_initial and q_final must be 1-D of the same length")
-        coeffs = np.stack([quintic_coefficients(a, b, duration) for a, b in zip(q0, qT)], 1)
+        coeffs = np.stack(
+            [quintic_coefficients(a, b, duration) for a, b in zip(q0, qT, strict=True)], 1
+        )
         powers = t[:, None] ** np.arange(6)[None, :]
         q = powers @ coeffs
         d1 = np.arange(1, 6) * (t[:, None] ** np.arange(0, 5))

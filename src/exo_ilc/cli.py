@@ -1,0 +1,122 @@
+"""Command-line interface: ``exo-ilc urdf | paper | info | play``.
+
+Bad input prints one line (``exo-ilc: error: ...``) and exits with code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _cmd_urdf(args) -> int:
+    from exo_ilc.arm import arm_from_anthropometry
+    from exo_ilc.urdf import write_arm_urdf
+
+    params = arm_from_anthropometry(args.body_mass, args.height, sex=args.sex, table=args.table)
+    path = write_arm_urdf(params, args.out)
+    print(
+        f"wrote {path} ({params.source}; m2 = {params.masses[1]:.3f} kg, "
+        f"m3 = {params.masses[2]:.3f} kg)"
+    )
+    return 0
+
+
+def _cmd_info(args) -> int:
+    import numpy as np
+
+    from exo_ilc.dynamics.rigid_body import ArmModel, mass_matrix, nonlinear_effects
+    from exo_ilc.dynamics.rodrigues import RodriguesModel
+    from exo_ilc.urdf import default_urdf
+
+    path = Path(args.urdf) if args.urdf else default_urdf()
+    arm = ArmModel.load(path)
+    rod = RodriguesModel.from_urdf(path)
+    q = np.array([0.3, 0.5, 0.8])[: arm.nq]
+    qd = np.array([0.2, -0.4, 0.6])[: arm.nq]
+    data = arm.workspace()
+    np.set_printoptions(precision=5, suppress=True)
+    print(f"URDF: {path}")
+    print("joints:", ", ".join(arm.joint_names))
+    print("masses (kg):", [round(float(i.mass), 4) for i in arm.model.inertias[1:]])
+    print(f"sample state q = {q}, qd = {qd}")
+    print("A(q), Pinocchio CRBA:\n", mass_matrix(arm, data, q))
+    print("A(q), Rodrigues:\n", rod.mass_matrix(q))
+    print("n(q, qd), Pinocchio RNEA:", nonlinear_effects(arm, data, q, qd))
+    print("n(q, qd), Rodrigues:     ", rod.coriolis(q, qd) + rod.gravity(q))
+    return 0
+
+
+def _cmd_paper(args) -> int:
+    from exo_ilc.jobs import paper_job
+
+    outcome = paper_job(
+        args.out, config=args.config, progress=not args.no_progress, iterations=args.iterations
+    )
+    print((Path(args.out) / "summary.md").read_text())
+    print(f"wrote {len(outcome.files)} files to {args.out}")
+    if outcome.interrupted:
+        print("interrupted: the outputs hold the iterations completed so far", file=sys.stderr)
+        return 130
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``exo-ilc``."""
+    parser = _Parser(prog="exo-ilc", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("urdf", help="write the arm's URDF (and meshes) for a person")
+    p.add_argument("--out", required=True, help="target .urdf file; meshes go beside it")
+    p.add_argument("--body-mass", type=float, default=50.0, help="kg (default 50)")
+    p.add_argument("--height", type=float, default=1.60, help="m (default 1.60)")
+    p.add_argument("--sex", choices=("male", "female"), default=None)
+    p.add_argument("--table", choices=("winter", "de_leva"), default="winter")
+    p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("info", help="print the arm and A(q), n(q, qd) from both models")
+    p.add_argument("--urdf", default=None, help="URDF file (default: the paper's arm)")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("paper", help="run the paper's scenario on both plants")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+    p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_paper)
+
+    try:
+        from exo_ilc.viz.cli import add_play_parser
+    except ImportError:  # pragma: no cover - viz is part of the package
+        pass
+    else:
+        add_play_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``exo-ilc`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ExoIlcInputError as exc:
+        print(f"exo-ilc: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("exo-ilc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""The main job: the paper's scenario on both plants, with every output in one folder."""
+
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from exo_ilc.report.figures import (
+    fig6_gains,
+    fig7_max_error,
+    fig8_tracking,
+    fig9_errors,
+    save_figure,
+)
+from exo_ilc.report.metrics import metrics_csv, run_json, summary_markdown
+from exo_ilc.scenario import Scenario, load_scenario
+from exo_ilc.sim.experiment import ScenarioResult, run_scenario
+from exo_ilc.urdf import atomic_write_bytes
+
+__all__ = ["paper_job", "write_outputs", "TRAJECTORIES", "JobOutcome"]
+
+#: File (in the run folder) with the joint trajectories of the kept iterations.
+TRAJECTORIES = "trajectories.npz"
+
+
+@dataclass
+class JobOutcome:
+    """What the paper job did: its result, the files it wrote, and whether it was cut short."""
+
+    result: ScenarioResult
+    files: list[Path]
+    interrupted: bool
+
+
+def _save_trajectories(path: Path, result: ScenarioResult, out_dir: Path) -> None:
+    arrays: dict[str, np.ndarray] = {}
+    for plant, run in result.runs.items():
+        kept = sorted(run.trials)
+        if not kept:
+            continue
+        first = run.trials[kept[0]]
+        arrays.setdefault("t", first.t)
+        arrays.setdefault("q_ref", first.q_ref)
+        arrays[f"{plant}_iterations"] = np.array(kept, dtype=int)
+        arrays[f"{plant}_q"] = np.stack([run.trials[k].q for k in kept])
+        arm = result.arms.patient if plant == "nonlinear" else result.arms.nominal
+        arrays[f"{plant}_urdf"] = np.array(str(Path(arm.urdf_path).relative_to(out_dir)))
+    if result.arms is not None:
+        arrays["joint_names"] = np.array(result.arms.nominal.joint_names)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def write_outputs(
+    out_dir: Path, scenario: Scenario, result: ScenarioResult, started: float
+) -> list[Path]:
+    """Write metrics.csv, figures, summary.md, run.json and the trajectories."""
+    files = []
+    path = out_dir / "metrics.csv"
+    atomic_write_bytes(path, metrics_csv(result.runs).encode())
+    files.append(path)
+    tol = scenario.tolerance
+    for plant, run in result.runs.items():
+        if not run.iterations:
+            continue
+        for stem, fig in (
+            ("fig6", fig6_gains(run)),
+            ("fig7", fig7_max_error(run, tol)),
+            ("fig8", fig8_tracking(run)),
+            ("fig9", fig9_errors(run)),
+        ):
+            files += save_figure(fig, out_dir / f"{stem}_{plant}")
+    checkpoints = sorted({1, 10, 50, scenario.iterations} & set(range(1, scenario.iterations + 1)))
+    summary = summary_markdown(result.runs, tol, checkpoints, result.seconds)
+    path = out_dir / "summary.md"
+    atomic_write_bytes(path, summary.encode())
+    files.append(path)
+    if result.arms is not None:
+        path = out_dir / TRAJECTORIES
+        _save_trajectories(path, result, out_dir)
+        files.append(path)
+    law = scenario.law()
+    extra = {
+        "scenario_source": scenario.source,
+        "law": law.describe(),
+        "run_seconds": result.seconds,
+        "total_seconds": time.perf_counter() - started,
+        "iterations_completed": {p: r.iterations for p, r in result.runs.items()},
+        "stopped": {p: r.stopped for p, r in result.runs.items()},
+        "saturated_samples": {p: int(r.saturated_samples.sum()) for p, r in result.runs.items()},
+    }
+    if result.arms is not None:
+        extra["urdf"] = {
+            "nominal": str(result.arms.nominal.urdf_path),
+            "patient": str(result.arms.patient.urdf_path),
+        }
+    path = out_dir / "run.json"
+    atomic_write_bytes(path, run_json(scenario.config, extra).encode())
+    files.append(path)
+    return files
+
+
+def paper_job(
+    out_dir: str | Path,
+    config: str | Path | None = None,
+    progress: bool = True,
+    iterations: int | None = None,
+) -> JobOutcome:
+    """Run the paper's scenario (or the one in ``config``) and write every output.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Output folder (created).
+    config : path-like, optional
+        TOML overriding the shipped paper scenario.
+    progress : bool
+        Progress bars.
+    iterations : int, optional
+        Override run.iterations.
+
+    Returns
+    -------
+    JobOutcome
+        Outputs are written even when the user interrupts (Ctrl-C) a run: what was done is
+        kept, and ``interrupted`` is set.
+    """
+    started = time.perf_counter()
+    scenario = load_scenario(config)
+    if iterations is not None:
+        scenario.config["run"]["iterations"] = int(iterations)
+        scenario = Scenario(scenario.config, scenario.source, scenario.base_dir)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = run_scenario(scenario, out_dir / "urdf", progress=progress)
+    files = write_outputs(out_dir, scenario, result, started)
+    return JobOutcome(result, files, result.interrupted)

@@ -1,0 +1,113 @@
+"""The paper's figures 6-9 for a learning run (matplotlib, no global backend).
+
+Every function returns a :class:`matplotlib.figure.Figure`; in Jupyter it displays inline,
+and :func:`save_figure` writes it as PNG and SVG atomically.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from exo_ilc.sim.learning import LearningRun
+from exo_ilc.urdf import atomic_write_bytes
+
+__all__ = ["fig6_gains", "fig7_max_error", "fig8_tracking", "fig9_errors", "save_figure"]
+
+_JOINTS = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
+
+
+def _joint_label(j: int) -> str:
+    return _JOINTS[j] if j < len(_JOINTS) else f"q{j + 1}"
+
+
+def _iterations(run: LearningRun) -> np.ndarray:
+    return np.arange(1, run.iterations + 1)
+
+
+def fig6_gains(run: LearningRun) -> Figure:
+    """Fig. 6: M_k and |se_k| per iteration, per joint (log scale)."""
+    rec, k = run.records, _iterations(run)
+    n = rec["M"].shape[1]
+    fig = Figure(figsize=(7.5, 2.4 * n), layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    for j, ax in enumerate(axes):
+        ax.semilogy(k, rec["abs_error_sum"][:, j], "k-", label="|se_k| (rad s)")
+        ax.semilogy(k, rec["M"][:, j], "C0-", drawstyle="steps-post", label="M_k (rad/s²)")
+        ax.semilogy(k, rec["M1"][:, j], "C1--", drawstyle="steps-post", label="M'_k (rad/s²)")
+        ax.semilogy(k, rec["M2"][:, j], "C2:", drawstyle="steps-post", label="M''_k (rad/s²)")
+        ax.set_ylabel(_joint_label(j))
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize="small", ncol=2)
+    axes[0].set_title(f"Fig. 6 - M_k and |se_k| per iteration ({run.plant} plant)")
+    axes[-1].set_xlabel("iteration k")
+    return fig
+
+
+def fig7_max_error(run: LearningRun, tolerance: float | None = None) -> Figure:
+    """Fig. 7: max |e_i| per iteration per joint, log scale, with the tolerance."""
+    err, k = run.records["max_abs_error"], _iterations(run)
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for j in range(err.shape[1]):
+        ax.semilogy(k, err[:, j], marker=".", ms=3, label=_joint_label(j))
+    if tolerance is not None:
+        ax.axhline(tolerance, color="k", ls="--", lw=1, label=f"tolerance {tolerance:g} rad")
+    ax.set_xlabel("iteration k")
+    ax.set_ylabel("max |e_i| over the trial (rad)")
+    ax.set_title(f"Fig. 7 - maximum error per iteration ({run.plant} plant)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def _last(run: LearningRun):
+    k = max(run.trials)
+    return k, run.trials[k]
+
+
+def fig8_tracking(run: LearningRun) -> Figure:
+    """Fig. 8: q_d (solid) and q (dashed) after the last iteration."""
+    k, data = _last(run)
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for j in range(data.n):
+        ax.plot(data.t, data.q_ref[:, j], f"C{j}-", label=f"q_d{j + 1}")
+        ax.plot(data.t, data.q[:, j], f"C{j}--", label=f"q_{j + 1}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("joint angle (rad)")
+    ax.set_title(f"Fig. 8 - tracking after iteration {k} ({run.plant} plant)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=3)
+    return fig
+
+
+def fig9_errors(run: LearningRun) -> Figure:
+    """Fig. 9: tracking errors e_i(t) after the last iteration."""
+    k, data = _last(run)
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for j in range(data.n):
+        ax.plot(data.t, data.e[:, j], f"C{j}-", label=f"e_{j + 1}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("e_i(t) = q_di - q_i (rad)")
+    ax.set_title(f"Fig. 9 - tracking errors after iteration {k} ({run.plant} plant)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def save_figure(fig: Figure, stem: str | Path, formats=("png", "svg")) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` and ``stem.svg`` (atomically); returns the paths."""
+    out = []
+    for fmt in formats:
+        buf = io.BytesIO()
+        meta = {"Date": None} if fmt == "svg" else {}
+        fig.savefig(buf, format=fmt, dpi=120, metadata=meta)
+        path = Path(f"{stem}.{fmt}")
+        atomic_write_bytes(path, buf.getvalue())
+        out.append(path)
+    return out

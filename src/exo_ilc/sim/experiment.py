@@ -1,0 +1,140 @@
+"""Build the plants of a scenario and run its learning loops."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.scenario import N_JOINTS, Scenario
+from exo_ilc.sim.learning import LearningRun, run_learning
+from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, Plant, StateBound
+
+__all__ = ["ScenarioArms", "build_arms", "build_plant", "run_scenario", "ScenarioResult"]
+
+
+@dataclass(frozen=True)
+class ScenarioArms:
+    """The nominal arm the controller knows and the patient's arm (the nonlinear plant).
+
+    Attributes
+    ----------
+    nominal, patient : ArmModel
+    nominal_urdf, patient_urdf : Path
+    """
+
+    nominal: ArmModel
+    patient: ArmModel
+
+
+def build_arms(scenario: Scenario, workdir: str | Path) -> ScenarioArms:
+    """Write (or load) the nominal URDF and derive the patient's arm from the mismatch factors.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workdir : path-like
+        Folder for generated URDF files (``nominal/`` and ``patient/``).
+    """
+    workdir = Path(workdir)
+    cfg = scenario.config["nonlinear"]
+    params = scenario.arm_parameters()
+    mass, length = cfg["patient_mass_factor"], cfg["patient_length_factor"]
+    if params is None:
+        urdf = scenario._resolve(scenario.config["arm"]["urdf"])
+        nominal = ArmModel.load(urdf)
+        if nominal.nq != N_JOINTS:
+            raise ExoIlcInputError(f"arm.urdf {str(urdf)!r}: needs {N_JOINTS} joints")
+        if length != 1.0:
+            raise ExoIlcInputError(
+                "nonlinear.patient_length_factor: only the anthropometric arm can be "
+                "rescaled in length; with arm.urdf set it must be 1.0"
+            )
+        patient = nominal.with_scaled_masses(mass) if mass != 1.0 else nominal
+    else:
+        nominal = ArmModel.from_parameters(params, workdir / "nominal")
+        if mass == 1.0 and length == 1.0:
+            patient = nominal
+        else:
+            patient = ArmModel.from_parameters(
+                params.scaled(mass_factor=mass, length_factor=length), workdir / "patient"
+            )
+    return ScenarioArms(nominal=nominal, patient=patient)
+
+
+def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None) -> Plant:
+    """The plant called ``name`` ("linearized" or "nonlinear") of the scenario."""
+    safety = scenario.config["safety"]
+    bound = StateBound(safety["max_abs_q"], safety["max_abs_qd"])
+    disturbance = scenario.disturbance()
+    if name == "linearized":
+        return LinearizedPlant(N_JOINTS, disturbance, bound)
+    if name == "nonlinear":
+        if arms is None:
+            raise ExoIlcInputError("the nonlinear plant needs the scenario's arms")
+        cfg = scenario.config["nonlinear"]
+        return NonlinearPlant(
+            arms.patient,
+            arms.nominal,
+            disturbance if cfg["with_disturbance"] else None,
+            saturate=cfg["saturate"],
+            bound=bound,
+        )
+    raise ExoIlcInputError(f"unknown plant {name!r} (linearized, nonlinear)")
+
+
+@dataclass
+class ScenarioResult:
+    """Runs of every plant of a scenario, with their wall-clock times (s)."""
+
+    runs: dict[str, LearningRun] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+    arms: ScenarioArms | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether the user stopped a run."""
+        return any(r.stopped and "interrupted" in r.stopped for r in self.runs.values())
+
+
+def run_scenario(scenario: Scenario, workdir: str | Path, progress: bool = True) -> ScenarioResult:
+    """Run the scenario's learning loop on each of its plants.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workdir : path-like
+        Where generated URDF files go.
+    progress : bool
+        Progress bars in the terminal.
+
+    Returns
+    -------
+    ScenarioResult
+        Stops after the first plant whose run the user interrupted (Ctrl-C), keeping it.
+    """
+    plants = scenario.config["run"]["plants"]
+    arms = build_arms(scenario, workdir)  # the nominal URDF is also what playback shows
+    result = ScenarioResult(arms=arms)
+    reference, feedback = scenario.reference(), scenario.feedback()
+    offset = scenario.config["initial_state"]["q_offset"]
+    for name in plants:
+        plant = build_plant(scenario, name, arms)
+        start = time.perf_counter()
+        run = run_learning(
+            plant,
+            scenario.law(),
+            feedback,
+            reference,
+            scenario.iterations,
+            keep=scenario.config["run"]["keep_iterations"],
+            initial_offset=offset,
+            progress=f"{name} plant" if progress else False,
+        )
+        result.runs[name] = run
+        result.seconds[name] = time.perf_counter() - start
+        if result.interrupted:
+            break
+    return result

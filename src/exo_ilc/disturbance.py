@@ -21,7 +21,7 @@ import numpy as np
 
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["Disturbance", "PAPER_DISTURBANCE"]
+__all__ = ["Disturbance", "PAPER_DISTURBANCE", "check_terms"]
 
 _TERMS = {
     "const": {"value": 0.0},
@@ -69,6 +69,11 @@ def _term(term: Mapping, where: str) -> dict:
     return out
 
 
+def check_terms(terms: Sequence[Mapping], where: str) -> list[dict]:
+    """Validate one joint's list of terms; errors name ``where[i].key``."""
+    return [_term(t, f"{where}[{i}]") for i, t in enumerate(terms)]
+
+
 class Disturbance:
     """eta(t) per joint, a generalized-acceleration disturbance (rad/s^2), eq. (11), (19).
 
@@ -85,10 +90,7 @@ class Disturbance:
     """
 
     def __init__(self, joints: Sequence[Sequence[Mapping]], where: str = "disturbance"):
-        self.terms = [
-            [_term(t, f"{where}.joint{j + 1}[{i}]") for i, t in enumerate(terms)]
-            for j, terms in enumerate(joints)
-        ]
+        self.terms = [check_terms(terms, f"{where}.joint{j + 1}") for j, terms in enumerate(joints)]
 
     @property
     def n(self) -> int:

@@ -40,6 +40,18 @@ def quintic_coefficients(q0: float, qT: float, duration: float) -> np.ndarray:
     return np.array([q0, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4, 6 * d / T**5])
 
 
+def _check_grid(t) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 6:
+        raise ExoIlcInputError("reference time grid must be 1-D with at least 6 samples")
+    steps = np.diff(t)
+    if not np.allclose(steps, steps[0], rtol=1e-9, atol=0) or steps[0] <= 0:
+        raise ExoIlcInputError("reference time grid must be uniform and ascending")
+    if abs(t[0]) > 1e-12:
+        raise ExoIlcInputError(f"reference time grid must start at 0, starts at {t[0]}")
+    return t
+
+
 @dataclass(frozen=True)
 class Reference:
     """A sampled reference q_d with its first two derivatives.
@@ -59,14 +71,7 @@ class Reference:
     name: str = "custom"
 
     def __post_init__(self):
-        t = np.asarray(self.t, dtype=float)
-        if t.ndim != 1 or t.size < 3:
-            raise ExoIlcInputError("reference time grid must be 1-D with at least 3 samples")
-        steps = np.diff(t)
-        if not np.allclose(steps, steps[0], rtol=1e-9, atol=0) or steps[0] <= 0:
-            raise ExoIlcInputError("reference time grid must be uniform and ascending")
-        if abs(t[0]) > 1e-12:
-            raise ExoIlcInputError(f"reference time grid must start at 0, starts at {t[0]}")
+        t = _check_grid(self.t)
         object.__setattr__(self, "t", t)
         for name in ("q", "qd", "qdd"):
             a = np.asarray(getattr(self, name), dtype=float)
@@ -147,7 +152,7 @@ class Reference:
         q : (N, n) array_like
         qd, qdd : (N, n) array_like, optional
         """
-        t = np.asarray(t, dtype=float)
+        t = _check_grid(t)
         q = np.asarray(q, dtype=float)
         if q.ndim == 1:
             q = q[:, None]

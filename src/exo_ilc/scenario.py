@@ -19,7 +19,7 @@ import numpy as np
 
 from exo_ilc.control.ilc import PDFeedback, SgnPDD2, SgnPDD2Options
 from exo_ilc.control.schedules import StepSchedule
-from exo_ilc.disturbance import Disturbance
+from exo_ilc.disturbance import Disturbance, check_terms
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 
@@ -93,7 +93,7 @@ def _boolean(value, path):
 def _terms(value, path):
     if not isinstance(value, list):
         raise ExoIlcInputError(f"{_where(path)}: expected a list of term tables")
-    Disturbance([value], where=_where(path[:-1]))  # validates and names the key
+    check_terms(value, _where(path))
     return value
 
 

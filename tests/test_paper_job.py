@@ -1,0 +1,92 @@
+"""The main job: the paper's claims with the default options, and the files it writes."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_ilc.jobs import paper_job
+from exo_ilc.report.metrics import METRICS_COLUMNS
+from exo_ilc.scenario import load_scenario
+from exo_ilc.sim.experiment import run_scenario
+
+EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
+
+
+@pytest.fixture(scope="module")
+def linearized_default(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("lin")
+    (tmp / "lin.toml").write_text('[run]\nplants = ["linearized"]\n')
+    return run_scenario(load_scenario(tmp / "lin.toml"), tmp, progress=False).runs["linearized"]
+
+
+def test_default_options_meet_the_papers_claim(linearized_default):
+    err = linearized_default.records["max_abs_error"]
+    assert err.shape == (100, 3)
+    assert np.all(err[49] < 2e-3), err[49]  # the requirement met by iteration 50
+    assert np.all(err[49] < err[0] / 10)  # the error falls over the iterations
+    # ... and stays in a band: the sign-based law does not drift away afterwards
+    assert np.all(err[50:].max(axis=0) < 5e-3)
+
+
+def test_job_writes_every_output(tmp_path):
+    out = paper_job(tmp_path / "run", iterations=3, progress=False)
+    run_dir = tmp_path / "run"
+    assert not out.interrupted
+    for plant in ("linearized", "nonlinear"):
+        for fig in ("fig6", "fig7", "fig8", "fig9"):
+            for ext in ("png", "svg"):
+                assert (run_dir / f"{fig}_{plant}.{ext}").stat().st_size > 1000
+    with open(run_dir / "metrics.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == METRICS_COLUMNS
+    assert len(rows) == 1 + 2 * 3 * 3
+    assert {r[0] for r in rows[1:]} == {"linearized", "nonlinear"}
+    assert [int(r[1]) for r in rows[1:4]] == [1, 1, 1] and [int(r[2]) for r in rows[1:4]] == [
+        1,
+        2,
+        3,
+    ]
+    run = json.loads((run_dir / "run.json").read_text())
+    assert run["config"]["feedback"]["kp"] == [10.0, 25.0, 2.0]
+    assert run["config"]["law"]["M1"]["values"][2] is None  # the paper's hole, as null
+    assert "pin" in run["versions"] and run["iterations_completed"]["nonlinear"] == 3
+    summary = (run_dir / "summary.md").read_text()
+    assert "| linearized | 1 |" in summary and "| nonlinear | 3 |" in summary
+    traj = np.load(run_dir / "trajectories.npz", allow_pickle=False)
+    assert traj["nonlinear_q"].shape == (2, 5001, 3)  # iterations 1 and 3 kept
+    assert (run_dir / str(traj["nonlinear_urdf"])).is_file()
+
+
+def _cli(*args):
+    return subprocess.run([EXO_ILC, *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["paper", "--out", "{tmp}/o", "--config", "{tmp}/missing.toml"], "not found"),
+        (["paper", "--out", "{tmp}/o", "--config", "{tmp}/bad.toml"], "unknown key 'law.bse'"),
+        (["urdf", "--out", "{tmp}/arm.urdf", "--body-mass", "-3"], "body mass"),
+        (["urdf", "--out", "{tmp}/arm.xml"], "must end in .urdf"),
+        (["info", "--urdf", "{tmp}/missing.urdf"], "not found"),
+        (["paper"], "required"),
+    ],
+)
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+    (tmp_path / "bad.toml").write_text('[law]\nbse = "total"\n')
+    proc = _cli(*[a.format(tmp=tmp_path) for a in args])
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_cli_urdf_for_a_patient(tmp_path):
+    proc = _cli("urdf", "--out", str(tmp_path / "p.urdf"), "--body-mass", "80", "--height", "1.8")
+    assert proc.returncode == 0, proc.stderr
+    assert "m2 = 2.240 kg" in proc.stdout
+    assert (tmp_path / "meshes" / "upper_arm.obj").is_file()

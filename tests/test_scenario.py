@@ -1,0 +1,72 @@
+"""The paper's scenario as data: loading, overriding, validation messages."""
+
+import numpy as np
+import pytest
+
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.scenario import load_scenario
+
+
+def test_shipped_scenario_holds_the_papers_numbers():
+    s = load_scenario()
+    c = s.config
+    assert c["run"]["iterations"] == 100 and c["run"]["duration"] == 5.0
+    assert c["feedback"]["kp"] == [10.0, 25.0, 2.0] and c["feedback"]["kv"] == [4.6, 15.0, 6.0]
+    law = s.law()
+    assert law.M[0].values == (0.001, 0.005, 0.09)
+    assert law.M1[0].thresholds == (0.1, 0.2, 0.5)
+    eta = s.disturbance()(np.array([0.0, 2.0]))
+    np.testing.assert_allclose(eta[:, 0], 0.1 * np.exp(1 - np.array([0.0, 2.0])))
+    np.testing.assert_allclose(eta[:, 1], 10 - 0.2 * np.array([0.0, 8.0]))
+    np.testing.assert_allclose(eta[:, 2], 0.2 * np.sin(np.pi * np.array([0.0, 2.0])), atol=1e-15)
+    ref = s.reference()
+    np.testing.assert_allclose(ref.q[-1], [np.pi / 2, np.pi / 4, np.pi / 6])
+    assert s.arm_parameters().masses == pytest.approx((0, 1.4, 1.1))
+
+
+def test_override_key_by_key(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[run]\niterations = 7\n[law]\nbase = "feedforward"\n')
+    s = load_scenario(p)
+    assert s.iterations == 7 and s.law().options.base == "feedforward"
+    assert s.config["run"]["dt"] == 0.001  # untouched keys keep the paper's values
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("[run]\niteratons = 7\n", "unknown key 'run.iteratons'"),
+        ("[runs]\n", "unknown key 'runs'"),
+        ('[run]\niterations = "many"\n', "run.iterations: expected a number"),
+        ("[run]\niterations = 2.5\n", "run.iterations: expected an integer"),
+        ("[run]\ndt = -0.001\n", r"run.dt: -0.001 is outside"),
+        ("[run]\ndt = 0.003\n", "not a whole number"),
+        ("[feedback]\nkp = [1.0, 2.0]\n", r"feedback.kp: expected 3 entries"),
+        ('[law]\nhole = "middle"\n', "law.hole: 'middle' is not one of"),
+        ("[law.M]\nthresholds = [0.5, 0.1]\n", "law.M: thresholds must be"),
+        ('[disturbance]\njoint2 = [{ type = "cos" }]\n', r"disturbance.joint2\[0\].type"),
+        ('[run]\nplants = ["linear"]\n', "run.plants: 'linear' is not one of"),
+        ("[run\n", "not valid TOML"),
+    ],
+)
+def test_bad_scenario_files_name_the_key(tmp_path, text, match):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ExoIlcInputError, match=match) as info:
+        load_scenario(p)
+    assert str(p) in str(info.value)
+
+
+def test_missing_scenario_file(tmp_path):
+    with pytest.raises(ExoIlcInputError, match="not found"):
+        load_scenario(tmp_path / "none.toml")
+
+
+def test_reference_from_csv(tmp_path):
+    t = np.linspace(0, 5, 501)
+    q = np.stack([0.5 * np.sin(np.pi * t / 5) ** 2] * 3, axis=1)
+    np.savetxt(tmp_path / "reach.csv", np.column_stack([t, q]), delimiter=",", header="t,q1,q2,q3")
+    (tmp_path / "s.toml").write_text('[reference]\ntype = "file"\nfile = "reach.csv"\n')
+    ref = load_scenario(tmp_path / "s.toml").reference()
+    assert ref.dt == pytest.approx(1e-3) and ref.q.shape == (5001, 3)
+    np.testing.assert_allclose(ref.q[::10], q, atol=1e-6)

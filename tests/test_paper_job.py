@@ -90,3 +90,15 @@ def test_cli_urdf_for_a_patient(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "m2 = 2.240 kg" in proc.stdout
     assert (tmp_path / "meshes" / "upper_arm.obj").is_file()
+
+
+def test_option_study_runs_every_combination(tmp_path):
+    from exo_ilc.sim.study import STUDY_OPTIONS, ambiguity_study, study_markdown
+
+    s = load_scenario()
+    s.config["run"]["iterations"] = 3
+    rows = ambiguity_study(s, progress=False)
+    assert len(rows) == 2 ** len(STUDY_OPTIONS)
+    assert len({tuple(r[k] for k in STUDY_OPTIONS) for r in rows}) == len(rows)
+    text = study_markdown(rows, s.law().options, s.tolerance)
+    assert "| base | total |" in text and "Default combination" in text

@@ -71,6 +71,23 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from exo_ilc.scenario import load_scenario
+    from exo_ilc.sim.study import ambiguity_study, study_csv, study_markdown
+    from exo_ilc.urdf import atomic_write_bytes
+
+    scenario = load_scenario(args.config)
+    if args.iterations is not None:
+        scenario.config["run"]["iterations"] = args.iterations
+    rows = ambiguity_study(scenario, progress=not args.no_progress)
+    out = Path(args.out)
+    atomic_write_bytes(out / "study.csv", study_csv(rows).encode())
+    text = study_markdown(rows, scenario.law().options, scenario.tolerance)
+    atomic_write_bytes(out / "study.md", text.encode())
+    print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``exo-ilc``."""
     parser = _Parser(prog="exo-ilc", description=__doc__.splitlines()[0])
@@ -94,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("study", help="run every combination of the law's options")
+    p.add_argument("--out", required=True, help="output folder (study.csv, study.md)")
+    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+    p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_study)
 
     try:
         from exo_ilc.viz.cli import add_play_parser

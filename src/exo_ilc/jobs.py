@@ -21,10 +21,12 @@ from exo_ilc.scenario import Scenario, load_scenario
 from exo_ilc.sim.experiment import ScenarioResult, run_scenario
 from exo_ilc.urdf import atomic_write_bytes
 
-__all__ = ["paper_job", "write_outputs", "TRAJECTORIES", "JobOutcome"]
+__all__ = ["paper_job", "write_outputs", "TRAJECTORIES", "PLAYBACK", "JobOutcome"]
 
 #: File (in the run folder) with the joint trajectories of the kept iterations.
 TRAJECTORIES = "trajectories.npz"
+#: The offline meshcat playback written beside the figures.
+PLAYBACK = "playback.html"
 
 
 @dataclass
@@ -110,6 +112,7 @@ def paper_job(
     config: str | Path | None = None,
     progress: bool = True,
     iterations: int | None = None,
+    playback: bool = True,
 ) -> JobOutcome:
     """Run the paper's scenario (or the one in ``config``) and write every output.
 
@@ -123,6 +126,8 @@ def paper_job(
         Progress bars.
     iterations : int, optional
         Override run.iterations.
+    playback : bool
+        Also write ``playback.html`` (meshcat, offline) of the kept iterations.
 
     Returns
     -------
@@ -139,4 +144,9 @@ def paper_job(
     out_dir.mkdir(parents=True, exist_ok=True)
     result = run_scenario(scenario, out_dir / "urdf", progress=progress)
     files = write_outputs(out_dir, scenario, result, started)
+    if playback and result.arms is not None and any(r.trials for r in result.runs.values()):
+        from exo_ilc.viz.scene import PlaybackData, build_playback
+
+        data = PlaybackData.from_run_dir(out_dir)
+        files.append(build_playback(data).write_html(out_dir / PLAYBACK))
     return JobOutcome(result, files, result.interrupted)

@@ -1,0 +1,183 @@
+"""Playback: the exported HTML rendered in a real headless Chromium, and the loopback server."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.jobs import PLAYBACK, paper_job
+from exo_ilc.viz.scene import PlaybackData, build_playback
+
+EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    paper_job(out, iterations=3, progress=False)  # keeps iterations 1 and 3
+    return out
+
+
+def test_playback_scene_holds_arm_ghost_paths_and_animation(run_dir):
+    assert (run_dir / PLAYBACK).stat().st_size > 500_000  # viewer JS inlined
+    data = PlaybackData.from_run_dir(run_dir)
+    assert data.plant == "nonlinear" and sorted(data.q) == [1, 3]
+    pb = build_playback(data, speed=2.0, fps=20)
+    paths = {"/".join(p) for p in _tree_paths(pb.window.tree)}
+    for needed in ("meshcat/arm/visuals", "meshcat/ghost/visuals", "meshcat/paths/reference"):
+        assert any(p.startswith(needed) for p in paths), needed
+    assert any("paths/iteration_3" in p for p in paths)
+    # two 5 s trials at double speed
+    assert pb.duration == pytest.approx(5.0, abs=0.1)
+    page = pb.static_html()
+    assert "handle_command_bytearray" in page and "http://" not in page.split("<script>")[0]
+
+
+def _tree_paths(tree, prefix=()):
+    for name, child in list(tree.items()):
+        yield (*prefix, name)
+        yield from _tree_paths(child, (*prefix, name))
+
+
+def test_bad_playback_requests(run_dir, tmp_path):
+    with pytest.raises(ExoIlcInputError, match="were not kept"):
+        PlaybackData.from_run_dir(run_dir, iterations=[2])
+    with pytest.raises(ExoIlcInputError, match="no trajectories.npz"):
+        PlaybackData.from_run_dir(tmp_path)
+    with pytest.raises(ExoIlcInputError, match="speed"):
+        build_playback(PlaybackData.from_run_dir(run_dir), speed=0.0)
+
+
+def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
+    profile = tempfile.mkdtemp()
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+        "--window-size=800,600",
+        f"--virtual-time-budget={budget_ms}",
+        f"--screenshot={out}",
+        html.resolve().as_uri(),
+    ]
+    subprocess.run(cmd, capture_output=True, timeout=120, check=False)
+    shutil.rmtree(profile, ignore_errors=True)
+    assert out.is_file(), "chromium wrote no screenshot"
+    return np.asarray(Image.open(out).convert("RGB")).astype(int)
+
+
+def _arm_pixels(img: np.ndarray) -> np.ndarray:
+    """Pixels in the forearm's orange (URDF rgba 0.9 0.45 0.15) or the upper arm's blue."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    orange = (r > 150) & (g > 50) & (g < 170) & (b < 100) & (r - b > 100)
+    # the sky is blue too, but never this saturated and dark in red: the arm's blue
+    # (51, 115, 217) under lighting keeps r < 90 and g in 70..160
+    return orange
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None and os.environ.get("CI") != "true",
+    reason="no chromium: install it with `apt-get install chromium` to run the browser test",
+)
+def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
+    assert CHROMIUM is not None, "CI must have chromium (.ci/run installs it)"
+    html = run_dir / PLAYBACK
+    early = _screenshot(html, tmp_path / "early.png", 1500)
+    late = _screenshot(html, tmp_path / "late.png", 4500)
+    arm_early, arm_late = _arm_pixels(early), _arm_pixels(late)
+    assert arm_early.sum() > 400, "the arm's colours are missing from the picture"
+    assert arm_late.sum() > 400
+    # The arm moved: its pixels changed place between the two times.
+    moved = (arm_early ^ arm_late).sum()
+    assert moved > 200, f"only {moved} arm pixels changed: the animation does not move"
+
+
+def _listening_addresses(pid: int) -> set[str]:
+    """Local addresses of the TCP sockets in LISTEN state owned by process ``pid``."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = set()
+    for table, family in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 6)):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state != "0A" or inode not in inodes:  # 0A = LISTEN
+                continue
+            addr_hex, port_hex = local.split(":")
+            if family == 4:
+                addr = socket.inet_ntop(socket.AF_INET, bytes.fromhex(addr_hex)[::-1])
+            else:
+                raw = bytes.fromhex(addr_hex)
+                raw = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+                addr = socket.inet_ntop(socket.AF_INET6, raw)
+            found.add(f"{addr}:{int(port_hex, 16)}")
+    return found
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
+    port = _free_port()
+    proc = subprocess.Popen(
+        [EXO_ILC, "play", str(run_dir), "--serve", "--port", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        url = None
+        deadline = time.time() + 60
+        while time.time() < deadline and url is None:
+            line = proc.stdout.readline()
+            if line.startswith("meshcat viewer:"):
+                url = line.split(": ", 1)[1].strip()
+            if proc.poll() is not None:
+                break
+        assert url == f"http://127.0.0.1:{port}/static/", proc.stderr.read()
+        addresses = _listening_addresses(proc.pid)
+        assert addresses, "the server listens on nothing"
+        assert all(a.startswith("127.0.0.1:") for a in addresses), addresses
+        with urllib.request.urlopen(url, timeout=10) as resp:
+            assert resp.status == 200 and b"meshcat" in resp.read().lower()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()

@@ -93,6 +93,12 @@ class TrialData:
         return float(self.t[1] - self.t[0])
 
     @property
+    def uniform(self) -> bool:
+        """Whether the time grid is uniform (to 1e-9 relative)."""
+        steps = np.diff(self.t)
+        return bool(np.ptp(steps) <= 1e-9 * steps[0])
+
+    @property
     def e(self) -> np.ndarray:
         """Tracking error e = q_d - q."""
         return self.q_ref - self.q
@@ -176,6 +182,13 @@ class LearningLaw(ABC):
         return {"name": self.name}
 
 
+def _trapezoid(x: np.ndarray, trial: TrialData) -> np.ndarray:
+    """Trapezoidal integral over the trial along axis 0 (closed form on a uniform grid)."""
+    if trial.uniform:
+        return (x.sum(axis=0) - 0.5 * (x[0] + x[-1])) * trial.dt
+    return np.trapezoid(x, trial.t, axis=0)
+
+
 def error_sums(trial: TrialData, mode: str, acceleration: str = "plant"):
     """Error sums se, s ed, s edd of eq. (13), per joint.
 
@@ -203,7 +216,7 @@ def error_sums(trial: TrialData, mode: str, acceleration: str = "plant"):
     if mode == "sum":
         sums = [x.sum(axis=0) for x in (e, ed, edd)]
     elif mode == "integral":
-        sums = [np.trapezoid(x, trial.t, axis=0) for x in (e, ed, edd)]
+        sums = [_trapezoid(x, trial) for x in (e, ed, edd)]
     else:
         raise ExoIlcInputError(f"error_sum must be 'sum' or 'integral', got {mode!r}")
     return e, ed, edd, *sums
@@ -276,7 +289,7 @@ class SgnPDD2Options:
 
 def _sign_with_deadband(x: np.ndarray, tol: float) -> np.ndarray:
     """sgn(x), 0 where |x| <= tol."""
-    return np.where(np.abs(x) > tol, np.sign(x), 0.0)
+    return np.sign(x) * (np.abs(x) > tol)
 
 
 def _per_joint(schedules, n: int, label: str) -> tuple[StepSchedule, ...]:

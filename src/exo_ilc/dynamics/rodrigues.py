@@ -104,9 +104,9 @@ class RodriguesModel:
         for k in range(n):
             A[:, k + 1] = A[:, k] @ R[:, k]
         A_prev, A_body = A[:, :n], A[:, 1:]
-        e = np.einsum("bkij,kj->bki", A_prev, c.axes)
-        rho_kk = np.einsum("bkij,kj->bki", A_prev, c.rho_joint)
-        rho_i = np.einsum("bkij,kj->bki", A_body, c.rho_com)
+        e = np.einsum("bkij,kj->bki", A_prev, c.axes, optimize=True)
+        rho_kk = np.einsum("bkij,kj->bki", A_prev, c.rho_joint, optimize=True)
+        rho_i = np.einsum("bkij,kj->bki", A_body, c.rho_com, optimize=True)
         J = A_body @ c.inertias @ np.swapaxes(A_body, -1, -2)
         # Joint origins O_k = sum_{j<=k} (rho_jj + xi_j e_j q_j); mass centres r_Ci = O_i + rho_i.
         r_joint = np.cumsum(rho_kk + (xi * q)[..., None] * e, axis=1)
@@ -145,10 +145,14 @@ class RodriguesModel:
 
     # ------------------------------------------------------------------ dynamics
     def _metric(self, kin: _Kinematics) -> np.ndarray:
-        m = self.chain.masses
-        return np.einsum("i,biad,bicd->bac", m, kin.T, kin.T) + np.einsum(
-            "biad,bide,bice->bac", kin.Om, kin.J, kin.Om
-        )
+        # a_ac = sum_i m_i T_a(i).T_c(i) + Omega_a(i).J_i Omega_c(i), as two batched matmuls
+        # with the bodies stacked along the inner dimension: (B, a, 3i) @ (B, 3i, c).
+        B, n = kin.T.shape[:2]
+        X = np.sqrt(self.chain.masses)[None, :, None, None] * kin.T  # (B, i, a, 3)
+        X = X.transpose(0, 2, 1, 3).reshape(B, n, 3 * n)
+        OJ = (kin.Om @ kin.J).transpose(0, 2, 1, 3).reshape(B, n, 3 * n)
+        Om = kin.Om.transpose(0, 2, 1, 3).reshape(B, n, 3 * n)
+        return X @ np.swapaxes(X, 1, 2) + OJ @ np.swapaxes(Om, 1, 2)
 
     def _metric_derivative(self, kin: _Kinematics) -> np.ndarray:
         """dA[b, a, c, g] = d a_ac / d q_g, closed form (notes/rodrigues.md)."""
@@ -169,21 +173,23 @@ class RodriguesModel:
         W = _skew(xb[None, :, None] * e)  # (B, g, 3, 3)
         dJ = W[:, None] @ J[:, :, None] - J[:, :, None] @ W[:, None]  # (B, i, g, 3, 3)
         dJ = np.where(self._lower[None, :, :, None, None], dJ, 0.0)
-        lin = np.einsum("i,biagd,bicd->bacg", m, dT, T)
-        rot = np.einsum("biagd,bide,bice->bacg", dOm, J, Om)
-        rot_j = np.einsum("biad,bigde,bice->bacg", Om, dJ, Om)
+        lin = np.einsum("i,biagd,bicd->bacg", m, dT, T, optimize=True)
+        rot = np.einsum("biagd,bide,bice->bacg", dOm, J, Om, optimize=True)
+        rot_j = np.einsum("biad,bigde,bice->bacg", Om, dJ, Om, optimize=True)
         return lin + np.swapaxes(lin, 1, 2) + rot + np.swapaxes(rot, 1, 2) + rot_j
 
     def _christoffel(self, kin: _Kinematics) -> np.ndarray:
         dA = self._metric_derivative(kin)  # dA[b, x, y, z] = d a_xy / d q_z
         # Gamma_ab,g = 1/2 (d a_bg / d q_a + d a_ga / d q_b - d a_ab / d q_g)
-        t1 = np.einsum("bxyz->bzxy", dA)  # [a, b, g] <- dA[b, g, a]
-        t2 = np.einsum("bxyz->byzx", dA)  # [a, b, g] <- dA[g, a, b]
+        t1 = np.einsum("bxyz->bzxy", dA, optimize=True)  # [a, b, g] <- dA[b, g, a]
+        t2 = np.einsum("bxyz->byzx", dA, optimize=True)  # [a, b, g] <- dA[g, a, b]
         return 0.5 * (t1 + t2 - dA)
 
     def _gravity(self, kin: _Kinematics) -> np.ndarray:
         # Q^g_g = sum_i m_i g . T_g(i); Pinocchio's generalized gravity is -Q^g.
-        return -np.einsum("i,d,bigd->bg", self.chain.masses, self.gravity_vector, kin.T)
+        return -np.einsum(
+            "i,d,bigd->bg", self.chain.masses, self.gravity_vector, kin.T, optimize=True
+        )
 
     def mass_matrix(self, q) -> np.ndarray:
         """Metric tensor A(q) = [a_ab] of eq. (2), the joint-space inertia matrix.
@@ -217,7 +223,7 @@ class RodriguesModel:
         qb, single = as_state(q, self.nq, "q")
         vb, _ = as_state(qd, self.nq, "qd", batch=qb.shape[0], single=single)
         G = self._christoffel(self._kinematics(qb))
-        c = np.einsum("zabg,za,zb->zg", G, vb, vb)
+        c = np.einsum("zabg,za,zb->zg", G, vb, vb, optimize=True)
         return c[0] if single else c
 
     def gravity(self, q) -> np.ndarray:
@@ -230,16 +236,33 @@ class RodriguesModel:
         kin = self._kinematics(q)
         A = self._metric(kin)
         G = self._christoffel(kin)
-        h = np.einsum("zabg,za,zb->zg", G, qd, qd) + self._gravity(kin)
-        return A, h
+        c = np.einsum("zabg,za,zb->zg", G, qd, qd, optimize=True)
+        return A, c, self._gravity(kin)
+
+    def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A(q), c(q, qd) and g(q) in one pass (the kinematics is computed once).
+
+        Parameters
+        ----------
+        q, qd : (n,) or (B, n) array_like
+
+        Returns
+        -------
+        A : ([B,] n, n) array
+        c, g : ([B,] n) arrays
+        """
+        qb, single = as_state(q, self.nq, "q")
+        vb, _ = as_state(qd, self.nq, "qd", batch=qb.shape[0], single=single)
+        A, c, g = self._terms(qb, vb)
+        return (A[0], c[0], g[0]) if single else (A, c, g)
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """Joint torques ``tau = A(q) qdd + c(q, qd) + g(q)`` (eq. 1 and 7)."""
         qb, single = as_state(q, self.nq, "q")
         vb, _ = as_state(qd, self.nq, "qd", batch=qb.shape[0], single=single)
         ab, _ = as_state(qdd, self.nq, "qdd", batch=qb.shape[0], single=single)
-        A, h = self._terms(qb, vb)
-        tau = np.einsum("bij,bj->bi", A, ab) + h
+        A, c, g = self._terms(qb, vb)
+        tau = (A @ ab[..., None])[..., 0] + c + g
         return tau[0] if single else tau
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
@@ -247,6 +270,6 @@ class RodriguesModel:
         qb, single = as_state(q, self.nq, "q")
         vb, _ = as_state(qd, self.nq, "qd", batch=qb.shape[0], single=single)
         tb, _ = as_state(tau, self.nq, "tau", batch=qb.shape[0], single=single)
-        A, h = self._terms(qb, vb)
-        qdd = np.linalg.solve(A, (tb - h)[..., None])[..., 0]
+        A, c, g = self._terms(qb, vb)
+        qdd = np.linalg.solve(A, (tb - c - g)[..., None])[..., 0]
         return qdd[0] if single else qdd

@@ -17,7 +17,6 @@ disturbance eta(t_k), held over [t_k, t_k+1) (zero-order hold).
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import lru_cache
@@ -94,6 +93,14 @@ def _check_inputs(plant_n: int, u_ff, reference: Reference, feedback: PDFeedback
 
 
 def _first_violation(q, qd, bound: StateBound):
+    # Whole-array reductions first (fast); rows only when something is wrong.
+    if (
+        np.abs(q).max() <= bound.max_abs_q
+        and np.abs(qd).max() <= bound.max_abs_qd
+        and np.isfinite(q).all()
+        and np.isfinite(qd).all()
+    ):
+        return None
     bad = (
         ~np.isfinite(q).all(axis=1)
         | ~np.isfinite(qd).all(axis=1)
@@ -106,6 +113,16 @@ def _first_violation(q, qd, bound: StateBound):
 
 class Plant(ABC):
     """A system that runs one trial of the closed loop (feedback inside, feedforward given)."""
+
+    def _eta(self, reference: Reference, eta) -> np.ndarray:
+        """Disturbance samples: given, or the plant's own on the reference grid (cached)."""
+        if eta is not None:
+            return np.asarray(eta, dtype=float)
+        cached = getattr(self, "_eta_cache", None)
+        if cached is None or cached[0] is not reference.t:
+            cached = (reference.t, self.disturbance(reference.t))
+            self._eta_cache = cached
+        return cached[1]
 
     #: Name used in records ("linearized", "nonlinear").
     name: str = "plant"
@@ -196,7 +213,7 @@ class LinearizedPlant(Plant):
 
     def run_trial(self, u_ff, reference, feedback, x0=None, eta=None) -> TrialResult:
         u_ff = _check_inputs(self.n, u_ff, reference, feedback, eta)
-        eta = self.disturbance(reference.t) if eta is None else np.asarray(eta, float)
+        eta = self._eta(reference, eta)
         q0, qd0 = _x0(reference, x0)
         kp, kv = feedback.kp, feedback.kv
         w = u_ff + kp * reference.q + kv * reference.qd + eta
@@ -266,7 +283,7 @@ class NonlinearPlant(Plant):
 
     def run_trial(self, u_ff, reference, feedback, x0=None, eta=None) -> TrialResult:
         u_ff = _check_inputs(self.n, u_ff, reference, feedback, eta)
-        eta = self.disturbance(reference.t) if eta is None else np.asarray(eta, float)
+        eta = self._eta(reference, eta)
         q, qd = _x0(reference, x0)
         N, n = u_ff.shape
         h = reference.dt
@@ -278,23 +295,28 @@ class NonlinearPlant(Plant):
         rnea, aba = pin.rnea, pin.aba
         limit = np.array(P.effortLimit) if self.saturate else None
         clip = np.clip
-        Q = np.empty((N, n))
-        QD = np.empty((N, n))
-        QDD = np.empty((N, n))
-        U = np.empty((N, n))
-        V = np.empty((N, n))
+        # Everything per sample that does not depend on the state, precomputed:
+        # u_k = w_k - Kp q - Kv qd with w_k = u_ff[k] + Kp q_d[k] + Kv qd_d[k].
+        W = list(u_ff + kp * qr + kv * qdr)
+        ETA = list(eta)
+        Q, QD, QDD, U, V = [], [], [], [], []
         saturated = 0
         max_q, max_qd = self.bound.max_abs_q, self.bound.max_abs_qd
+        check_every = 64
         for k in range(N):
-            u = u_ff[k] + kp * (qr[k] - q) + kv * (qdr[k] - qd)
-            et = eta[k]
+            u = W[k] - kp * q - kv * qd
+            et = ETA[k]
             v = rnea(Nm, Nd, q, qd, u)
             if limit is not None:
                 vc = clip(v, -limit, limit)
                 saturated += bool((vc != v).any())
                 v = vc
             a1 = aba(P, Pd, q, qd, v) + et
-            Q[k], QD[k], QDD[k], U[k], V[k] = q, qd, a1, u, v
+            Q.append(q)
+            QD.append(qd)
+            QDD.append(a1)
+            U.append(u)
+            V.append(v)
             if k == N - 1:
                 break
             # RK4 with u and eta held over the step; computed torque at every stage.
@@ -312,15 +334,24 @@ class NonlinearPlant(Plant):
             a4 = aba(P, Pd, q4, qd4, v if limit is None else clip(v, -limit, limit)) + et
             q = q + h * qd + hh6 * (a1 + a2 + a3)
             qd = qd + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            s = abs(q).max()
-            sd = abs(qd).max()
-            if not (s <= max_q and sd <= max_qd) or math.isnan(s + sd):
-                raise SimulationDiverged(
-                    f"{self.name} plant: state left its bound (|q| <= {max_q} rad, "
-                    f"|qd| <= {max_qd} rad/s) or turned non-finite at "
-                    f"t = {reference.t[k + 1]:.4f} s",
-                    sample=k + 1,
-                )
+            if k % check_every == 0 or k == N - 2:
+                s = abs(q).max()
+                sd = abs(qd).max()
+                if not (s <= max_q and sd <= max_qd):  # also catches NaN
+                    raise SimulationDiverged(
+                        f"{self.name} plant: state left its bound (|q| <= {max_q} rad, "
+                        f"|qd| <= {max_qd} rad/s) or turned non-finite by "
+                        f"t = {reference.t[k + 1]:.4f} s",
+                        sample=k + 1,
+                    )
+        Q, QD, QDD, U, V = (np.array(x) for x in (Q, QD, QDD, U, V))
+        bad = _first_violation(Q, QD, self.bound)
+        if bad is not None:  # between two checks; state the first sample exactly
+            raise SimulationDiverged(
+                f"{self.name} plant: state left its bound or turned non-finite at "
+                f"t = {reference.t[bad]:.4f} s",
+                sample=bad,
+            )
         data = TrialData(reference.t, Q, QD, QDD, U, u_ff, qr, qdr, reference.qdd)
         return TrialResult(data, torque=V, saturated_samples=saturated)
 

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from exo_ilc.control.ilc import LearningLaw, PDFeedback, TrialData
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged

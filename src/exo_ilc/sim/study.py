@@ -14,7 +14,7 @@ import itertools
 from dataclasses import replace
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from exo_ilc.control.ilc import SgnPDD2, SgnPDD2Options
 from exo_ilc.scenario import Scenario

@@ -1,0 +1,351 @@
+"""Baseline ILC laws beside the paper's, on the same :class:`~exo_ilc.control.ilc.LearningLaw`
+interface (notes/ilc.md, "Neighbouring laws").
+
+All update the *feedforward* u_ff; the current-trial PD feedback stays in the plant (open-closed
+ILC). Sampled data are strictly causal -- u[k] first shows in q[k+1] -- so the laws that use
+the error sample by sample read it one sample ahead (``e[k+1]`` updates ``u[k]``), the usual
+discrete-time choice for relative degree one in the lifted sense.
+
+* :class:`NoLearning` -- closed loop only: u_ff = 0 on every trial.
+* :class:`PType` -- ``u+ = u + Gp e``.
+* :class:`PDType` -- Arimoto: ``u+ = u + Gp e + Gd ed``.
+* :class:`PDD2` -- the paper's law without sgn: ``u+ = u + Gp e + Gd ed + Gdd edd``.
+* :class:`QFiltered` -- any law followed by a zero-phase low-pass Q (scipy ``filtfilt``).
+* :class:`NormOptimal` -- Amann-Owens: ``u+ = u + (q P^T P + r I)^-1 q P^T e``.
+* :class:`Gradient` -- ``u+ = u + beta P^T e``.
+* :class:`InverseModel` -- ``u+ = u + gamma P^-1 e``.
+
+The model-based laws take the lifted model of the linearized closed loop
+(:func:`~exo_ilc.control.lifted.lifted_closed_loop`); on the nonlinear arm that model is only
+nominal, which is the point of trying them there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import butter, filtfilt
+
+from exo_ilc.control.ilc import LearningLaw, LearningUpdate, TrialData
+from exo_ilc.control.lifted import LiftedJoint
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = [
+    "NoLearning",
+    "PType",
+    "PDType",
+    "PDD2",
+    "QFiltered",
+    "NormOptimal",
+    "Gradient",
+    "InverseModel",
+    "lead",
+]
+
+
+def lead(x: np.ndarray) -> np.ndarray:
+    """x shifted one sample ahead (x[k+1] at k), the last sample held at zero."""
+    out = np.zeros_like(x)
+    out[:-1] = x[1:]
+    return out
+
+
+def _gains(g, n: int, name: str) -> np.ndarray:
+    g = np.broadcast_to(np.asarray(g, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(g)):
+        raise ExoIlcInputError(f"{name} must be finite")
+    return g
+
+
+class _LinearLaw(LearningLaw):
+    """A law whose update is linear in the trial's errors (lifted analysis applies)."""
+
+    n: int
+
+    def shifted_step(self, j: int, model: LiftedJoint):
+        """(M, M^T) of ``x+ = M x + c`` on the shifted input x = u[:-1] of joint j.
+
+        The error that matters is e[1:], which depends on u[:-1] only (strict causality).
+        """
+        raise NotImplementedError
+
+
+class NoLearning(LearningLaw):
+    """Closed loop only (PD feedback, no feedforward): the baseline a law must beat."""
+
+    name = "pd_feedback_only"
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        return LearningUpdate(np.zeros_like(trial.u_ff))
+
+
+class PDD2(_LinearLaw):
+    """Linear PDD^2-type law: ``u+[k] = u[k] + Gp e[k+1] + Gd ed[k+1] + Gdd edd[k+1]``.
+
+    Parameters
+    ----------
+    gp, gd, gdd : float or (n,) array_like
+        Learning gains per joint (Gdd multiplies the acceleration error, which responds to
+        u_ff[k] in the same sample: it is read without the lead).
+    n : int
+    name : str
+    """
+
+    name = "pdd2_linear"
+
+    def __init__(self, gp, gd, gdd, n: int = 3, name: str | None = None, feedback=None):
+        self.n = n
+        self.gp, self.gd, self.gdd = (
+            _gains(g, n, k) for g, k in ((gp, "Gp"), (gd, "Gd"), (gdd, "Gdd"))
+        )
+        self.feedback = feedback  # needed for the lifted analysis of the edd term
+        if name:
+            self.name = name
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        step = self.gp * lead(trial.e) + self.gd * lead(trial.ed) + self.gdd * trial.edd
+        return LearningUpdate(trial.u_ff + step)
+
+    def shifted_step(self, j, model):
+        gp, gd, gdd = self.gp[j], self.gd[j], self.gdd[j]
+        if gdd != 0:
+            if self.feedback is None:
+                raise ExoIlcInputError("the lifted analysis of Gdd needs the feedback gains")
+            kp, kv = self.feedback.kp[j], self.feedback.kv[j]
+        n1 = model.N - 1
+
+        def pad(x):
+            return np.concatenate([x, [0.0]])
+
+        def M(x):
+            u = pad(x)
+            yq, yv = model.P(u), model.Pv(u)
+            out = x - gp * yq[1:] - gd * yv[1:]
+            if gdd:
+                # qdd = u_ff + kp e + kv ed + ... -> d qdd / d u = I - kp P_q - kv P_v
+                acc = u - kp * yq - kv * yv
+                out = out - gdd * acc[:-1]
+            return out
+
+        def MT(y):
+            w = pad(y)
+            out = y.copy()
+            shifted = np.concatenate([[0.0], y])  # (S^T y) with the first row dropped
+            out = out - gp * model.PT(shifted)[:-1] - gd * _PvT(model, shifted)[:-1]
+            if gdd:
+                out = out - gdd * (w - kp * model.PT(w) - kv * _PvT(model, w))[:-1]
+            return out
+
+        M.T = MT
+        return M, n1
+
+
+def _PvT(model: LiftedJoint, e):
+    return model.Pv(e[::-1])[::-1]
+
+
+class PType(PDD2):
+    """P-type ILC: ``u+[k] = u[k] + Gp e[k+1]``."""
+
+    name = "p_type"
+
+    def __init__(self, gp, n: int = 3, name: str | None = None):
+        super().__init__(gp, 0.0, 0.0, n, name)
+
+
+class PDType(PDD2):
+    """PD-type (Arimoto) ILC: ``u+[k] = u[k] + Gp e[k+1] + Gd ed[k+1]``."""
+
+    name = "pd_type"
+
+    def __init__(self, gp, gd, n: int = 3, name: str | None = None):
+        super().__init__(gp, gd, 0.0, n, name)
+
+
+class QFiltered(_LinearLaw):
+    """``u+ = Q(inner update)`` with Q a zero-phase Butterworth low-pass (``filtfilt``).
+
+    Parameters
+    ----------
+    inner : LearningLaw
+    cutoff_hz : float
+        Cut-off frequency (Hz).
+    order : int
+        Butterworth order (the forward-backward pass doubles it).
+    """
+
+    def __init__(self, inner: LearningLaw, cutoff_hz: float = 5.0, order: int = 2):
+        if not (np.isfinite(cutoff_hz) and cutoff_hz > 0):
+            raise ExoIlcInputError(f"Q-filter cut-off must be positive, got {cutoff_hz!r}")
+        self.inner = inner
+        self.cutoff_hz = float(cutoff_hz)
+        self.order = int(order)
+        self.n = getattr(inner, "n", 3)
+        self.name = f"q_filtered_{inner.name}"
+        self._ba: dict[float, tuple] = {}
+
+    def _filter(self, x: np.ndarray, dt: float) -> np.ndarray:
+        nyquist = 0.5 / dt
+        if self.cutoff_hz >= nyquist:
+            raise ExoIlcInputError(f"Q cut-off {self.cutoff_hz} Hz is above Nyquist {nyquist} Hz")
+        if dt not in self._ba:
+            self._ba[dt] = butter(self.order, self.cutoff_hz / nyquist)
+        b, a = self._ba[dt]
+        # Gustafsson initial conditions: no padding transients at the trial ends.
+        return filtfilt(b, a, x, axis=0, method="gust")
+
+    def initial(self, t, q_ref, qd_ref, qdd_ref):
+        return self.inner.initial(t, q_ref, qd_ref, qdd_ref)
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        up = self.inner.update(trial)
+        return LearningUpdate(self._filter(up.u_ff, trial.dt), up.info)
+
+    def shifted_step(self, j, model, dt: float = 1e-3):
+        inner, n1 = self.inner.shifted_step(j, model)
+
+        def Q(x):
+            return self._filter(x, dt)
+
+        def M(x):
+            return Q(inner(x))
+
+        # filtfilt is (nearly) symmetric: Q^T ~ Q (exact away from the ends).
+        M.T = lambda y: inner.T(Q(y))
+        return M, n1
+
+
+class _ModelBased(_LinearLaw):
+    def __init__(self, models: list[LiftedJoint]):
+        self.models = list(models)
+        self.n = len(self.models)
+
+    def _check(self, trial: TrialData):
+        if trial.n != self.n or trial.t.size != self.models[0].N:
+            raise ExoIlcInputError(
+                f"{self.name}: lifted model is for {self.n} joints x {self.models[0].N} "
+                f"samples, trial has {trial.n} x {trial.t.size}"
+            )
+
+
+class NormOptimal(_ModelBased):
+    """Norm-optimal ILC (Amann, Owens): minimise ``q ||e+||^2 + r ||u+ - u||^2``.
+
+    ``u+ = u + (q P^T P + r I)^-1 q P^T e`` per joint, solved with a sparse banded
+    factorization made once (no N x N matrix). Monotone in the 2-norm for any r > 0 on the
+    model.
+
+    Parameters
+    ----------
+    models : list of LiftedJoint
+    q, r : float
+        Weights (only r/q matters).
+    """
+
+    name = "norm_optimal"
+
+    def __init__(self, models, q: float = 1.0, r: float = 1e-6):
+        super().__init__(models)
+        if not (q > 0 and r > 0):
+            raise ExoIlcInputError("norm-optimal weights q and r must be positive")
+        self.q, self.r = float(q), float(r)
+        self._solvers = [m.normal_solver(self.q, self.r) for m in self.models]
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        self._check(trial)
+        u = trial.u_ff.copy()
+        e = trial.e
+        for j, m in enumerate(self.models):
+            u[:, j] += self._solvers[j](self.q * m.PT(e[:, j]))
+        return LearningUpdate(u)
+
+    def shifted_step(self, j, model):
+        n1 = model.N - 1
+
+        def pad(x):
+            return np.concatenate([x, [0.0]])
+
+        solve = self._solvers[j]
+
+        def M(x):
+            u = pad(x)
+            return (u - solve(self.q * model.PT(model.P(u))))[:-1]
+
+        M.T = M  # symmetric: (qP'P + r)^-1 qP'P commutes with its transpose
+        return M, n1
+
+
+class Gradient(_ModelBased):
+    """Gradient ILC: ``u+ = u + beta P^T e``; monotone for 0 < beta < 2 / sigma_max(P)^2.
+
+    Parameters
+    ----------
+    models : list of LiftedJoint
+    beta : float or None
+        Step; default ``1 / sup|H|^2`` per joint (sup|H| bounds sigma_max(P): the middle of
+        the monotone range).
+    """
+
+    name = "gradient"
+
+    def __init__(self, models, beta=None):
+        super().__init__(models)
+        if beta is None:
+            beta = [1.0 / m.gain_peak() ** 2 for m in self.models]
+        self.beta = _gains(beta, self.n, "beta")
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        self._check(trial)
+        u = trial.u_ff.copy()
+        for j, m in enumerate(self.models):
+            u[:, j] += self.beta[j] * m.PT(trial.e[:, j])
+        return LearningUpdate(u)
+
+    def shifted_step(self, j, model):
+        b = self.beta[j]
+
+        def M(x):
+            u = np.concatenate([x, [0.0]])
+            return (u - b * model.PT(model.P(u)))[:-1]
+
+        M.T = M
+        return M, model.N - 1
+
+
+class InverseModel(_ModelBased):
+    """Inverse-model ILC: ``u+ = u + gamma P^-1 e`` (the error shrinks by 1 - gamma per trial
+    on the model).
+
+    P is strictly causal; its shifted inverse (``e[1:]`` -> ``u[:-1]``) is an IIR filter with
+    a pole at z = -1 (the sampling zero of the double integrator), so raw inverse steps carry
+    Nyquist-frequency content. Wrap it in :class:`QFiltered` for a robust variant.
+
+    Parameters
+    ----------
+    models : list of LiftedJoint
+    gamma : float
+        Learning gain in (0, 2).
+    """
+
+    name = "inverse_model"
+
+    def __init__(self, models, gamma: float = 0.8):
+        super().__init__(models)
+        if not 0 < gamma < 2:
+            raise ExoIlcInputError(f"inverse-model gain must be in (0, 2), got {gamma!r}")
+        self.gamma = float(gamma)
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        self._check(trial)
+        u = trial.u_ff.copy()
+        for j, m in enumerate(self.models):
+            u[:, j] += self.gamma * m.solve_shifted(trial.e[:, j])
+        return LearningUpdate(u)
+
+    def shifted_step(self, j, model):
+        g = self.gamma
+
+        def M(x):
+            return (1.0 - g) * x
+
+        M.T = M
+        return M, model.N - 1

@@ -88,6 +88,51 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _names(text, allowed, what):
+    if text is None:
+        return allowed
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in names if x not in allowed]
+    if bad or not names:
+        raise ExoIlcInputError(
+            f"--{what}: unknown {bad or text!r}; choose from {', '.join(allowed)}"
+        )
+    return tuple(names)
+
+
+def _cmd_compare(args) -> int:
+    import tempfile
+
+    from exo_ilc.report.figures import fig_compare, save_figure
+    from exo_ilc.scenario import load_scenario
+    from exo_ilc.sim.compare import LAWS, SCENARIOS, compare, compare_csv
+    from exo_ilc.urdf import atomic_write_bytes
+
+    laws = _names(args.laws, LAWS, "laws")
+    scenarios = _names(args.scenarios, SCENARIOS, "scenarios")
+    scenario = load_scenario(args.config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as work:
+        results = compare(
+            laws,
+            scenarios,
+            iterations=args.iterations,
+            seed=args.seed,
+            workers=args.workers,
+            workdir=work,
+            progress=not args.no_progress,
+            config=scenario.config,
+        )
+    text = compare_csv(results, scenario.tolerance)
+    atomic_write_bytes(out / "compare.csv", text.encode())
+    for sc in scenarios:
+        runs = {r.law: r.run for r in results if r.scenario == sc}
+        save_figure(fig_compare(runs, sc, scenario.tolerance), out / f"compare_{sc}")
+    print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``exo-ilc``."""
     parser = _Parser(prog="exo-ilc", description=__doc__.splitlines()[0])
@@ -118,6 +163,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_study)
+
+    p = sub.add_parser("compare", help="every law on every robustness scenario")
+    p.add_argument("--out", required=True, help="output folder (compare.csv, figures)")
+    p.add_argument("--laws", default=None, help="comma-separated (default: all)")
+    p.add_argument("--scenarios", default=None, help="comma-separated (default: all)")
+    p.add_argument("--iterations", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0, help="seed of the random scenarios")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_compare)
 
     try:
         from exo_ilc.viz.cli import add_play_parser

@@ -15,7 +15,14 @@ from matplotlib.figure import Figure
 from exo_ilc.sim.learning import LearningRun
 from exo_ilc.urdf import atomic_write_bytes
 
-__all__ = ["fig6_gains", "fig7_max_error", "fig8_tracking", "fig9_errors", "save_figure"]
+__all__ = [
+    "fig6_gains",
+    "fig7_max_error",
+    "fig8_tracking",
+    "fig9_errors",
+    "fig_compare",
+    "save_figure",
+]
 
 _JOINTS = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
 
@@ -111,3 +118,31 @@ def save_figure(fig: Figure, stem: str | Path, formats=("png", "svg")) -> list[P
         atomic_write_bytes(path, buf.getvalue())
         out.append(path)
     return out
+
+
+def fig_compare(runs: dict, scenario: str, tolerance: float | None = None) -> Figure:
+    """Max error (worst joint) per iteration of every law on one scenario, log scale.
+
+    Parameters
+    ----------
+    runs : dict of law name to LearningRun
+    scenario : str
+    tolerance : float, optional
+    """
+    fig = Figure(figsize=(8.5, 4.8), layout="constrained")
+    ax = fig.subplots()
+    styles = ["-", "--", ":", "-."]
+    for i, (law, run) in enumerate(runs.items()):
+        if not run.iterations:
+            continue
+        err = run.records["max_abs_error"].max(axis=1)
+        label = law + (" (stopped)" if run.stopped else "")
+        ax.semilogy(_iterations(run), err, styles[i // 10 % 4], color=f"C{i % 10}", label=label)
+    if tolerance is not None:
+        ax.axhline(tolerance, color="k", lw=1, ls="--")
+    ax.set_xlabel("iteration k")
+    ax.set_ylabel("max over joints of max |e_i| (rad)")
+    ax.set_title(f"Laws compared - scenario {scenario}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="x-small", ncol=2)
+    return fig

@@ -1,0 +1,81 @@
+"""exo-ilc compare: scenarios, table columns, and the CLI."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_ilc.scenario import load_scenario
+from exo_ilc.sim.compare import COMPARE_COLUMNS, SCENARIOS, compare, compare_csv, run_case
+
+EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
+
+
+@pytest.fixture(scope="module")
+def short_config():
+    s = load_scenario()
+    s.config["run"]["duration"] = 1.0
+    return s.config
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_every_scenario_runs_and_is_reproducible(scenario, short_config, tmp_path):
+    a = run_case("pd_type", scenario, 3, seed=7, config=short_config, workdir=str(tmp_path))
+    b = run_case("pd_type", scenario, 3, seed=7, config=short_config, workdir=str(tmp_path))
+    assert a.run.iterations == 3
+    np.testing.assert_array_equal(a.run.records["max_abs_error"], b.run.records["max_abs_error"])
+    assert a.plant == (
+        "nonlinear"
+        if scenario in ("saturation", "mass_mismatch", "length_mismatch")
+        else "linearized"
+    )
+
+
+def test_random_scenarios_change_with_the_seed(short_config, tmp_path):
+    for scenario in ("noise", "initial_offset", "varying_disturbance"):
+        a = run_case("pd_type", scenario, 3, seed=1, config=short_config)
+        b = run_case("pd_type", scenario, 3, seed=2, config=short_config)
+        assert not np.array_equal(a.run.records["max_abs_error"], b.run.records["max_abs_error"])
+
+
+def test_initial_offset_sets_an_error_floor(short_config):
+    run = run_case("norm_optimal", "initial_offset", 6, config=short_config).run
+    # e(0) is the offset itself, which no feedforward can change
+    assert run.records["max_abs_error"][-1].max() > 1e-3
+
+
+def test_compare_table(short_config, tmp_path):
+    results = compare(
+        ("sgn_pdd2", "norm_optimal"),
+        ("nominal",),
+        iterations=4,
+        workers=1,
+        progress=False,
+        config=short_config,
+        workdir=str(tmp_path),
+    )
+    rows = list(csv.reader(compare_csv(results, 1e-3).splitlines()))
+    assert tuple(rows[0]) == COMPARE_COLUMNS
+    assert [r[0] for r in rows[1:]] == ["sgn_pdd2", "norm_optimal"]
+    for r in rows[1:]:
+        assert r[1] == "nominal" and r[2] == "linearized"
+        assert all(c == "never" or 1 <= int(c) <= 4 for c in r[3:6])
+        assert r[7] in ("true", "false")
+        assert float(r[6]) >= 0 and float(r[8]) > 0
+
+
+def test_compare_cli_rejects_unknown_names(tmp_path):
+    proc = subprocess.run(
+        [EXO_ILC, "compare", "--out", str(tmp_path), "--laws", "sgn_pdd2,magic"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert (
+        proc.returncode == 2
+        and "magic" in proc.stderr
+        and len(proc.stderr.strip().splitlines()) == 1
+    )

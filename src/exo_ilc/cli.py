@@ -133,6 +133,42 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_analyze(args) -> int:
+    from exo_ilc.control.analysis import analyze
+    from exo_ilc.control.lifted import lifted_closed_loop
+    from exo_ilc.scenario import load_scenario
+    from exo_ilc.sim.compare import make_law
+
+    scenario = load_scenario(args.config)
+    ref, fb = scenario.reference(), scenario.feedback()
+    models = lifted_closed_loop(ref.dt, fb.kp, fb.kv, len(ref.t))
+    linear = (
+        "p_type",
+        "pd_type",
+        "pdd2_linear",
+        "q_filtered_pd_type",
+        "norm_optimal",
+        "gradient",
+        "inverse_model",
+        "q_filtered_inverse_model",
+    )
+    print(
+        f"Lifted analysis, N = {len(ref.t)} samples, dt = {ref.dt:g} s "
+        "(rho: spectral radius, ||M||: 2-norm bound from the symbol)"
+    )
+    print("| law | joint | rho(M) | \\|M\\|_2 | asymptotic | monotonic | rho from |")
+    print("|---|---|---|---|---|---|---|")
+    for name in linear:
+        law, _ = make_law(name, scenario)
+        for j, a in enumerate(analyze(law, models, ref.dt)):
+            print(
+                f"| {name} | {j + 1} | {a.rho:.7f} | {a.norm:.4f} | "
+                f"{'yes' if a.asymptotic else 'no'} | {'yes' if a.monotonic else 'no'} | "
+                f"{a.method} |"
+            )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``exo-ilc``."""
     parser = _Parser(prog="exo-ilc", description=__doc__.splitlines()[0])
@@ -163,6 +199,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_study)
+
+    p = sub.add_parser("analyze", help="lifted-form convergence figures of the linear laws")
+    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+    p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser("compare", help="every law on every robustness scenario")
     p.add_argument("--out", required=True, help="output folder (compare.csv, figures)")

@@ -247,3 +247,18 @@ def test_mismatched_batches():
         _ARM.coriolis(np.zeros((4, 3)), np.zeros((5, 3)))
     with pytest.raises(ExoIlcInputError, match="single states"):
         _ARM.coriolis(np.zeros(3), np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_velocity_form_coriolis_is_the_christoffel_contraction(name, rpr_path):
+    """coriolis() uses a velocity-contracted closed form; it must equal sum Gamma qd qd."""
+    model, _, rod = _models(name, rpr_path)
+    qs, vs, _ = _states(model, 30, seed=8)
+    G = rod.christoffel(qs)
+    np.testing.assert_allclose(
+        rod.coriolis(qs, vs), np.einsum("zabg,za,zb->zg", G, vs, vs), rtol=0, atol=1e-12
+    )
+    A, c, g = rod.terms(qs, vs)
+    np.testing.assert_array_equal(A, rod.mass_matrix(qs))
+    np.testing.assert_array_equal(g, rod.gravity(qs))
+    np.testing.assert_allclose(c, rod.coriolis(qs, vs), atol=1e-15)

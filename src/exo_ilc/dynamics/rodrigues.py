@@ -34,6 +34,18 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product on the last axis with broadcasting (leaner than np.cross)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product on the last axis."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 @dataclass(frozen=True)
 class _Kinematics:
     e: np.ndarray  # (B, n, 3) current joint axes e_k
@@ -104,20 +116,20 @@ class RodriguesModel:
         for k in range(n):
             A[:, k + 1] = A[:, k] @ R[:, k]
         A_prev, A_body = A[:, :n], A[:, 1:]
-        e = np.einsum("bkij,kj->bki", A_prev, c.axes, optimize=True)
-        rho_kk = np.einsum("bkij,kj->bki", A_prev, c.rho_joint, optimize=True)
-        rho_i = np.einsum("bkij,kj->bki", A_body, c.rho_com, optimize=True)
+        # Rotate the constant vectors: one batched matmul for e_k and rho_kk (same A_(k-1)).
+        prev = A_prev @ np.stack([c.axes, c.rho_joint], axis=-1)  # (B, n, 3, 2)
+        e, rho_kk = prev[..., 0], prev[..., 1]
+        rho_i = (A_body @ c.rho_com[..., None])[..., 0]
         J = A_body @ c.inertias @ np.swapaxes(A_body, -1, -2)
         # Joint origins O_k = sum_{j<=k} (rho_jj + xi_j e_j q_j); mass centres r_Ci = O_i + rho_i.
         r_joint = np.cumsum(rho_kk + (xi * q)[..., None] * e, axis=1)
         r_com = r_joint + rho_i
         # T_a(i) = xb_a e_a x (r_Ci - O_a) + xi_a e_a, for a <= i (notes: lower limit a + 1).
         lever = r_com[:, :, None, :] - r_joint[:, None, :, :]  # (B, i, a, 3)
-        ea = np.broadcast_to(e[:, None, :, :], lever.shape)
-        T = xb[None, None, :, None] * np.cross(ea, lever) + xi[None, None, :, None] * ea
+        ea = e[:, None, :, :]
         mask = self._lower[None, :, :, None]
-        T = np.where(mask, T, 0.0)
-        Om = np.where(mask, xb[None, None, :, None] * ea, 0.0)
+        T = (xb[None, None, :, None] * _cross(ea, lever) + xi[None, None, :, None] * ea) * mask
+        Om = (xb[None, None, :, None] * ea) * mask
         return _Kinematics(e=e, T=T, Om=Om, J=J, r_com=r_com, r_joint=r_joint)
 
     def quasi_base_vectors(self, q) -> tuple[np.ndarray, np.ndarray]:
@@ -185,6 +197,40 @@ class RodriguesModel:
         t2 = np.einsum("bxyz->byzx", dA, optimize=True)  # [a, b, g] <- dA[g, a, b]
         return 0.5 * (t1 + t2 - dA)
 
+    def _coriolis_velocity_form(self, kin: _Kinematics, qd: np.ndarray) -> np.ndarray:
+        """c = A' qd - 1/2 d(qd' A qd)/dq from velocity-contracted closed forms, O(B n^2).
+
+        The same quantity as ``sum_ab Gamma_ab,g qd_a qd_b`` (tested), without forming the
+        (B, n, n, n) Christoffel tensor: with v_i = sum_a T_a(i) qd_a, omega_i =
+        sum_a Omega_a(i) qd_a, the symmetric closed-form derivative of eq. (3) gives
+        Y_g(i) = dT_g(i)/dt = d v_i / d q_g = w_(g-1) x T_g(i) + xb_g e_g x (v_i - V_(i,g-1)),
+        with w_(g-1) the angular velocity of body g-1 and V the partial sums of T_a qd_a.
+        """
+        xb, m = self._xb, self.chain.masses
+        T, Om, J, e = kin.T, kin.Om, kin.J, kin.e
+        axis_rate = (xb * qd)[..., None] * e  # (B, g, 3): xb_g e_g qd_g
+        w_incl = np.cumsum(axis_rate, axis=1)  # angular velocity of body g
+        w_excl = w_incl - axis_rate  # ... of body g - 1
+        Tq = T * qd[:, None, :, None]  # (B, i, a, 3)
+        v = Tq.sum(axis=2)  # (B, i, 3) mass-centre velocities
+        V_excl = np.cumsum(Tq, axis=2) - Tq  # sum_{a < g} T_a(i) qd_a
+        ax = (xb[None, :, None] * e)[:, None]  # (B, 1, g, 3)
+        qg = qd[:, None, :, None]
+        Y = _cross(w_excl[:, None], T) + _cross(ax, v[:, :, None] - V_excl)
+        vdot0 = (Y * qg).sum(axis=2)  # mass-centre accelerations at qdd = 0, (B, i, 3)
+        # c_g = sum_i m_i T_g(i) . vdot0_i
+        c = (m[None, :, None] * _dot(T, vdot0[:, :, None])).sum(axis=1)
+        # Rotation: Omega_g(i) is xb_g e_g for g <= i.
+        Omdot = _cross(w_excl[:, None], Om)  # d Omega_g(i) / dt
+        w_body = w_incl  # omega_i
+        dw = _cross(Om, w_body[:, :, None] - w_incl[:, None])  # d omega_i / d q_g
+        wdot0 = (Omdot * qg).sum(axis=2)
+        Jw = (J @ w_body[..., None])[..., 0]
+        Jwd = (J @ wdot0[..., None])[..., 0]
+        gyro = _cross(w_body, Jw)
+        rot = _dot(Omdot - dw, Jw[:, :, None]) + _dot(Om, (2.0 * gyro + Jwd)[:, :, None])
+        return c + rot.sum(axis=1)
+
     def _gravity(self, kin: _Kinematics) -> np.ndarray:
         # Q^g_g = sum_i m_i g . T_g(i); Pinocchio's generalized gravity is -Q^g.
         return -np.einsum(
@@ -219,11 +265,14 @@ class RodriguesModel:
         return G[0] if single else G
 
     def coriolis(self, q, qd) -> np.ndarray:
-        """Velocity term of eq. (1): ``c_g = sum_ab Gamma_ab,g qd_a qd_b``."""
+        """Velocity term of eq. (1): ``c_g = sum_ab Gamma_ab,g qd_a qd_b``.
+
+        Evaluated in velocity-contracted form (:meth:`_coriolis_velocity_form`); the tests
+        check it against the contraction of :meth:`christoffel`.
+        """
         qb, single = as_state(q, self.nq, "q")
         vb, _ = as_state(qd, self.nq, "qd", batch=qb.shape[0], single=single)
-        G = self._christoffel(self._kinematics(qb))
-        c = np.einsum("zabg,za,zb->zg", G, vb, vb, optimize=True)
+        c = self._coriolis_velocity_form(self._kinematics(qb), vb)
         return c[0] if single else c
 
     def gravity(self, q) -> np.ndarray:
@@ -234,10 +283,7 @@ class RodriguesModel:
 
     def _terms(self, q, qd):
         kin = self._kinematics(q)
-        A = self._metric(kin)
-        G = self._christoffel(kin)
-        c = np.einsum("zabg,za,zb->zg", G, qd, qd, optimize=True)
-        return A, c, self._gravity(kin)
+        return self._metric(kin), self._coriolis_velocity_form(kin, qd), self._gravity(kin)
 
     def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A(q), c(q, qd) and g(q) in one pass (the kinematics is computed once).

@@ -137,28 +137,18 @@ def _cmd_analyze(args) -> int:
     from exo_ilc.control.analysis import analyze
     from exo_ilc.control.lifted import lifted_closed_loop
     from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.compare import make_law
+    from exo_ilc.sim.compare import LINEAR_LAWS, make_law
 
     scenario = load_scenario(args.config)
     ref, fb = scenario.reference(), scenario.feedback()
     models = lifted_closed_loop(ref.dt, fb.kp, fb.kv, len(ref.t))
-    linear = (
-        "p_type",
-        "pd_type",
-        "pdd2_linear",
-        "q_filtered_pd_type",
-        "norm_optimal",
-        "gradient",
-        "inverse_model",
-        "q_filtered_inverse_model",
-    )
     print(
         f"Lifted analysis, N = {len(ref.t)} samples, dt = {ref.dt:g} s "
         "(rho: spectral radius, ||M||: 2-norm bound from the symbol)"
     )
     print("| law | joint | rho(M) | \\|M\\|_2 | asymptotic | monotonic | rho from |")
     print("|---|---|---|---|---|---|---|")
-    for name in linear:
+    for name in LINEAR_LAWS:
         law, _ = make_law(name, scenario)
         for j, a in enumerate(analyze(law, models, ref.dt)):
             print(
@@ -236,6 +226,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("exo-ilc: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and the like
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,7 +11,7 @@ from importlib import metadata
 
 import numpy as np
 
-from exo_ilc.sim.learning import LearningRun
+from exo_ilc.sim.learning import RECORD_KEYS, LearningRun
 
 __all__ = [
     "METRICS_COLUMNS",
@@ -22,19 +22,8 @@ __all__ = [
     "final_band",
 ]
 
-#: Columns of metrics.csv, in order.
-METRICS_COLUMNS = (
-    "plant",
-    "iteration",
-    "joint",
-    "max_abs_error",
-    "rms_error",
-    "abs_error_sum",
-    "M",
-    "M1",
-    "M2",
-    "peak_abs_input",
-)
+#: Columns of metrics.csv, in order: the keys, then the per-iteration records.
+METRICS_COLUMNS = ("plant", "iteration", "joint", *RECORD_KEYS)
 
 
 def metrics_csv(runs: dict[str, LearningRun]) -> str:

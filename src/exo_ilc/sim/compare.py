@@ -49,6 +49,7 @@ from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, StateBound
 __all__ = [
     "SCENARIOS",
     "LAWS",
+    "LINEAR_LAWS",
     "COMPARE_COLUMNS",
     "make_law",
     "run_case",
@@ -72,6 +73,18 @@ LAWS = (
     "sgn_pdd2",
     "sgn_pdd2_open_loop",
     "pd_feedback_only",
+    "p_type",
+    "pd_type",
+    "pdd2_linear",
+    "q_filtered_pd_type",
+    "norm_optimal",
+    "gradient",
+    "inverse_model",
+    "q_filtered_inverse_model",
+)
+
+#: The laws whose update is linear in the errors (lifted analysis applies).
+LINEAR_LAWS = (
     "p_type",
     "pd_type",
     "pdd2_linear",

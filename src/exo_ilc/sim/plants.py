@@ -19,13 +19,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
 from scipy.signal import lfilter
 
 from exo_ilc.control.ilc import PDFeedback, TrialData
+from exo_ilc.control.lifted import closed_loop_filters
 from exo_ilc.disturbance import Disturbance
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
@@ -167,23 +167,6 @@ class Plant(ABC):
         return {"name": self.name}
 
 
-@lru_cache(maxsize=64)
-def _closed_loop_filters(dt: float, kp: float, kv: float):
-    """Transfer functions of the ZOH sampled-data PD loop of one joint of eq. (18).
-
-    x = (q, qd), x+ = F x + G w with F = Phi - Gamma [kp, kv], G = Gamma, where Phi and
-    Gamma discretize the double integrator exactly, and w = u_ff + kp q_d + kv qd_d + eta.
-    """
-    phi = np.array([[1.0, dt], [0.0, 1.0]])
-    gamma = np.array([dt * dt / 2, dt])
-    F = phi - np.outer(gamma, [kp, kv])
-    a = np.array([1.0, -(F[0, 0] + F[1, 1]), F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]])
-    g1, g2 = gamma
-    b_q = np.array([0.0, g1, F[0, 1] * g2 - F[1, 1] * g1])
-    b_v = np.array([0.0, g2, F[1, 0] * g1 - F[0, 0] * g2])
-    return F, a, b_q, b_v
-
-
 class LinearizedPlant(Plant):
     """The feedback-linearized arm of eq. (18), ``qdd_j = u_j + eta_j``, simulated exactly.
 
@@ -220,7 +203,7 @@ class LinearizedPlant(Plant):
         q = np.empty_like(w)
         qd = np.empty_like(w)
         for j in range(self.n):
-            F, a, b_q, b_v = _closed_loop_filters(reference.dt, float(kp[j]), float(kv[j]))
+            F, a, b_q, b_v = closed_loop_filters(reference.dt, float(kp[j]), float(kv[j]))
             x = np.array([q0[j], qd0[j]])
             Fx = F @ x
             # Transposed direct form II states that reproduce the free response C F^k x0.

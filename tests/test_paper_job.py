@@ -102,3 +102,35 @@ def test_option_study_runs_every_combination(tmp_path):
     assert len({tuple(r[k] for k in STUDY_OPTIONS) for r in rows}) == len(rows)
     text = study_markdown(rows, s.law().options, s.tolerance)
     assert "| base | total |" in text and "Default combination" in text
+
+
+def test_ctrl_c_keeps_what_was_done(tmp_path):
+    """SIGINT during the nonlinear run: exit 130, and the outputs hold the iterations done."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [EXO_ILC, "paper", "--out", str(out), "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # The nonlinear plant's progress is invisible without bars: wait for its URDFs, then a bit.
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "urdf" / "patient").is_dir():
+        time.sleep(0.2)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    with open(out / "metrics.csv") as fh:
+        rows = list(csv.reader(fh))[1:]
+    lin = [r for r in rows if r[0] == "linearized"]
+    nl = [r for r in rows if r[0] == "nonlinear"]
+    assert len(lin) == 300  # the linearized run was complete
+    assert 0 < len(nl) < 300  # the nonlinear one was cut short, and kept
+    run = json.loads((out / "run.json").read_text())
+    assert "interrupted" in run["stopped"]["nonlinear"]
+    assert "STOPPED EARLY" in (out / "summary.md").read_text()

@@ -135,7 +135,9 @@ def run_learning(
     saturated = []
     u_ff = law.initial(reference.t, reference.q, reference.qd, reference.qdd)
     label = progress if isinstance(progress, str) else f"{law.name} on {plant.name}"
-    bar = tqdm(range(1, iterations + 1), desc=label, disable=not progress, leave=False)
+    bar = tqdm(
+        range(1, iterations + 1), desc=label, disable=not progress, leave=False, mininterval=0.5
+    )
     for k in bar:
         off = offset if offset_for is None else np.asarray(offset_for(k), float)
         x0 = (reference.q[0] + off, reference.qd[0].copy())

@@ -25,8 +25,8 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests benchmarks
 
 test: lint
-	$(BIN)/python -m pytest tests notebooks --nbmake --nbmake-timeout=300
 	$(BIN)/python benchmarks/run.py --quick
+	$(BIN)/python -m pytest tests notebooks --nbmake --nbmake-timeout=300
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

@@ -27,11 +27,8 @@ def test_every_scenario_runs_and_is_reproducible(scenario, short_config, tmp_pat
     b = run_case("pd_type", scenario, 3, seed=7, config=short_config, workdir=str(tmp_path))
     assert a.run.iterations == 3
     np.testing.assert_array_equal(a.run.records["max_abs_error"], b.run.records["max_abs_error"])
-    assert a.plant == (
-        "nonlinear"
-        if scenario in ("saturation", "mass_mismatch", "length_mismatch")
-        else "linearized"
-    )
+    nonlinear = ("saturation", "weak_actuators", "mass_mismatch", "length_mismatch")
+    assert a.plant == ("nonlinear" if scenario in nonlinear else "linearized")
 
 
 def test_random_scenarios_change_with_the_seed(short_config, tmp_path):
@@ -39,6 +36,13 @@ def test_random_scenarios_change_with_the_seed(short_config, tmp_path):
         a = run_case("pd_type", scenario, 3, seed=1, config=short_config)
         b = run_case("pd_type", scenario, 3, seed=2, config=short_config)
         assert not np.array_equal(a.run.records["max_abs_error"], b.run.records["max_abs_error"])
+
+
+def test_weak_actuators_saturate_and_it_is_counted():
+    run = run_case("pd_type", "weak_actuators", 2).run
+    assert run.saturated_samples.sum() > 0
+    full = run_case("pd_type", "saturation", 2).run
+    assert full.saturated_samples.sum() == 0  # the URDF limits are far above the motion's needs
 
 
 def test_initial_offset_sets_an_error_floor(short_config):

@@ -11,6 +11,8 @@ Scenarios (named, seeded, reproducible; the paper's scenario is the base of each
 * ``varying_disturbance`` -- linearized; eta_k = (1 + 0.2 xi_k) eta(t) + 0.5 xi'_k sin(2 pi t / T)
   with xi, xi' uniform in [-1, 1], new every trial.
 * ``saturation`` -- nonlinear arm (nominal = plant), torques clipped at the URDF effort limits.
+* ``weak_actuators`` -- the same with limits of 4.0, 3.5, 1.1 N m, about 85 % of the peak
+  torques the motion needs (5.3, 4.0, 1.3 N m): the target is out of reach near the end.
 * ``mass_mismatch`` -- nonlinear arm whose segment masses are 20 % above the nominal model.
 * ``length_mismatch`` -- nonlinear arm whose segments are 20 % longer than the nominal model
   (same densities, so heavier too).
@@ -64,10 +66,13 @@ SCENARIOS = (
     "initial_offset",
     "varying_disturbance",
     "saturation",
+    "weak_actuators",
     "mass_mismatch",
     "length_mismatch",
 )
-NONLINEAR_SCENARIOS = ("saturation", "mass_mismatch", "length_mismatch")
+NONLINEAR_SCENARIOS = ("saturation", "weak_actuators", "mass_mismatch", "length_mismatch")
+#: Actuator limits of the weak_actuators scenario (N m).
+WEAK_EFFORT = (4.0, 3.5, 1.1)
 
 LAWS = (
     "sgn_pdd2",
@@ -195,13 +200,18 @@ def run_case(
             cfg["patient_mass_factor"] = 1.2
         elif scenario_name == "length_mismatch":
             cfg["patient_length_factor"] = 1.2
-        elif scenario_name == "saturation":
+        elif scenario_name in ("saturation", "weak_actuators"):
             cfg["saturate"] = True
         scenario.config["nonlinear"] = cfg
         folder = Path(workdir or ".") / f"{scenario_name}_{law_name}"
         arms: ScenarioArms = build_arms(scenario, folder)
         plant = NonlinearPlant(
-            arms.patient, arms.nominal, eta_fn, saturate=cfg["saturate"], bound=bound
+            arms.patient,
+            arms.nominal,
+            eta_fn,
+            saturate=cfg["saturate"],
+            bound=bound,
+            effort_limit=WEAK_EFFORT if scenario_name == "weak_actuators" else None,
         )
     else:
         plant = LinearizedPlant(3, eta_fn, bound)

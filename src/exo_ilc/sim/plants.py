@@ -241,6 +241,9 @@ class NonlinearPlant(Plant):
     saturate : bool
         Clip the torques at the plant's URDF effort limits.
     bound : StateBound, optional
+    effort_limit : (n,) array_like, optional
+        Torque limits (N m) that replace the URDF's when ``saturate`` is set (weaker
+        actuators than the URDF states).
     """
 
     name = "nonlinear"
@@ -252,6 +255,7 @@ class NonlinearPlant(Plant):
         disturbance: Disturbance | None = None,
         saturate: bool = False,
         bound: StateBound | None = None,
+        effort_limit=None,
     ):
         self.plant = plant
         self.nominal = nominal if nominal is not None else plant
@@ -263,6 +267,11 @@ class NonlinearPlant(Plant):
             raise ExoIlcInputError(f"disturbance is for {self.disturbance.n} joints, need {self.n}")
         self.saturate = saturate
         self.bound = bound or StateBound()
+        limit = plant.effort_limit if effort_limit is None else effort_limit
+        limit = np.asarray(limit, dtype=float)
+        if limit.shape != (self.n,) or not np.all(limit > 0):
+            raise ExoIlcInputError(f"effort limits must be {self.n} positive numbers: {limit}")
+        self.effort_limit = limit
 
     def run_trial(self, u_ff, reference, feedback, x0=None, eta=None) -> TrialResult:
         u_ff = _check_inputs(self.n, u_ff, reference, feedback, eta)
@@ -276,7 +285,7 @@ class NonlinearPlant(Plant):
         kp, kv = feedback.kp, feedback.kv
         qr, qdr = reference.q, reference.qd
         rnea, aba = pin.rnea, pin.aba
-        limit = np.array(P.effortLimit) if self.saturate else None
+        limit = self.effort_limit if self.saturate else None
         clip = np.clip
         # Everything per sample that does not depend on the state, precomputed:
         # u_k = w_k - Kp q - Kv qd with w_k = u_ff[k] + Kp q_d[k] + Kv qd_d[k].
@@ -345,5 +354,6 @@ class NonlinearPlant(Plant):
             "plant_masses": [float(i.mass) for i in self.plant.model.inertias[1:]],
             "nominal_masses": [float(i.mass) for i in self.nominal.model.inertias[1:]],
             "saturate": self.saturate,
+            "effort_limit": self.effort_limit.tolist(),
             "disturbance": self.disturbance.describe(),
         }

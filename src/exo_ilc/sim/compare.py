@@ -88,16 +88,10 @@ LAWS = (
     "q_filtered_inverse_model",
 )
 
-#: The laws whose update is linear in the errors (lifted analysis applies).
-LINEAR_LAWS = (
-    "p_type",
-    "pd_type",
-    "pdd2_linear",
-    "q_filtered_pd_type",
-    "norm_optimal",
-    "gradient",
-    "inverse_model",
-    "q_filtered_inverse_model",
+#: The laws whose update is linear in the errors (lifted analysis applies): all but the
+#: sign-based ones and the one that does not learn.
+LINEAR_LAWS = tuple(
+    law for law in LAWS if law not in ("sgn_pdd2", "sgn_pdd2_open_loop", "pd_feedback_only")
 )
 
 COMPARE_COLUMNS = (

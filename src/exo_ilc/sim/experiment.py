@@ -22,7 +22,7 @@ class ScenarioArms:
     Attributes
     ----------
     nominal, patient : ArmModel
-    nominal_urdf, patient_urdf : Path
+        Each knows its URDF file (``urdf_path``).
     """
 
     nominal: ArmModel

@@ -87,12 +87,13 @@ def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
 
 
 def _arm_pixels(img: np.ndarray) -> np.ndarray:
-    """Pixels in the forearm's orange (URDF rgba 0.9 0.45 0.15) or the upper arm's blue."""
+    """Pixels in the forearm's orange (URDF rgba 0.9 0.45 0.15).
+
+    Only the orange counts: the upper arm's blue is too close to meshcat's sky gradient to tell
+    apart reliably, and nothing else in the scene is orange (an arm-free scene has none).
+    """
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    orange = (r > 150) & (g > 50) & (g < 170) & (b < 100) & (r - b > 100)
-    # the sky is blue too, but never this saturated and dark in red: the arm's blue
-    # (51, 115, 217) under lighting keeps r < 90 and g in 70..160
-    return orange
+    return (r > 150) & (g > 50) & (g < 170) & (b < 100) & (r - b > 100)
 
 
 @pytest.mark.skipif(

@@ -176,18 +176,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--urdf", default=None, help="URDF file (default: the paper's arm)")
     p.set_defaults(func=_cmd_info)
 
+    def scenario_run(p, out_help):
+        p.add_argument("--out", required=True, help=out_help)
+        p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+        p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
     p = sub.add_parser("paper", help="run the paper's scenario on both plants")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
-    p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    scenario_run(p, "output folder")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser("study", help="run every combination of the law's options")
-    p.add_argument("--out", required=True, help="output folder (study.csv, study.md)")
-    p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
-    p.add_argument("--iterations", type=int, default=None, help="override run.iterations")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    scenario_run(p, "output folder (study.csv, study.md)")
     p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("analyze", help="lifted-form convergence figures of the linear laws")

@@ -130,17 +130,13 @@ class PDD2(_LinearLaw):
             w = pad(y)
             out = y.copy()
             shifted = np.concatenate([[0.0], y])  # (S^T y) with the first row dropped
-            out = out - gp * model.PT(shifted)[:-1] - gd * _PvT(model, shifted)[:-1]
+            out = out - gp * model.PT(shifted)[:-1] - gd * model.PvT(shifted)[:-1]
             if gdd:
-                out = out - gdd * (w - kp * model.PT(w) - kv * _PvT(model, w))[:-1]
+                out = out - gdd * (w - kp * model.PT(w) - kv * model.PvT(w))[:-1]
             return out
 
         M.T = MT
         return M, n1
-
-
-def _PvT(model: LiftedJoint, e):
-    return model.Pv(e[::-1])[::-1]
 
 
 class PType(PDD2):

@@ -102,6 +102,10 @@ class LiftedJoint:
         """P_q^T e."""
         return _anticausal_conv(self.h_q, e)
 
+    def PvT(self, e: np.ndarray) -> np.ndarray:
+        """P_v^T e."""
+        return _anticausal_conv(self.h_v, e)
+
     def Pv(self, u: np.ndarray) -> np.ndarray:
         """P_v u."""
         return _causal_conv(self.h_v, u)

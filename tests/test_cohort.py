@@ -260,3 +260,46 @@ def test_resume_with_other_settings_is_refused(serial_cohort):
     with pytest.raises(ExoIlcInputError, match=r"--resume: .* \(seed\)"):
         run_cohort(out, 3, LAWS, iterations=4, seed=12, workers=1, resume=True, config=config)
     assert serial.csv_path.read_bytes() == cohort_csv(serial.rows).encode()  # untouched
+
+
+def _tree(folder):
+    return {
+        str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None
+        for p in folder.rglob("*")
+    }
+
+
+@pytest.mark.parametrize(
+    "files",
+    [
+        {"tasks/my_notes.json": b'{"mine": 1}', "cohort.md": b"my own notes"},
+        {"session.json": b"{}", "trials/a.csv": b"t,q1\n"},  # a session folder, say
+    ],
+)
+def test_a_folder_that_holds_no_cohort_is_refused_and_left_alone(tmp_path, files):
+    out = tmp_path / "mine"
+    for name, data in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+    before = _tree(out)
+    _, config = short_config(tmp_path)
+    with pytest.raises(ExoIlcInputError, match=r"--out .*holds no cohort"):
+        run_cohort(out, 1, ["pd_type"], iterations=2, workers=1, progress=False, config=config)
+    assert _tree(out) == before
+
+
+@pytest.mark.parametrize("text", ["{not json", '["a list"]', '{"config": 1}', "\xff"])
+def test_a_garbled_manifest_is_one_line(tmp_path, text):
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "cohort.json").write_text(text, encoding="latin-1")
+    _, config = short_config(tmp_path)
+    with pytest.raises(ExoIlcInputError, match=r"cohort.json: not a cohort manifest"):
+        run_cohort(out, 1, ["pd_type"], workers=1, progress=False, resume=True, config=config)
+    assert (out / "cohort.json").read_text(encoding="latin-1") == text
+
+
+def test_a_law_named_twice_is_refused_before_anything_is_written(tmp_path):
+    with pytest.raises(ExoIlcInputError, match="--laws: law 'pd_type' is named twice"):
+        run_cohort(tmp_path / "c", 1, ["pd_type", "pd_type"], progress=False)
+    assert not (tmp_path / "c").exists()

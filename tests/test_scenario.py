@@ -70,3 +70,38 @@ def test_reference_from_csv(tmp_path):
     ref = load_scenario(tmp_path / "s.toml").reference()
     assert ref.dt == pytest.approx(1e-3) and ref.q.shape == (5001, 3)
     np.testing.assert_allclose(ref.q[::10], q, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        (
+            '[law]\ntype = "pd_type"\nbase = "feedforward"\n',
+            "law.base: read by the paper's law only, and law.type is 'pd_type'",
+        ),
+        (
+            '[law]\ntype = "norm_optimal"\n[law.M]\nthresholds = [0.1]\nvalues = [1.0, 2.0]\n',
+            "law.M: read by the paper's law only",
+        ),
+        (
+            "[run]\niterations = 3\nkeep_iterations = [1, 999]\n",
+            "run.keep_iterations: 999 is beyond run.iterations = 3",
+        ),
+        (
+            '[law]\ntype = "pd_type"\nparams = { gp = ' + "9" * 400 + " }\n",
+            r"law.params.gp: 9999999999\.\.\. \(400 digits\) is outside",
+        ),
+        ("[run]\nseed = " + "9" * 400 + "\n", r"run.seed: 9999999999\.\.\. \(400 digits\)"),
+    ],
+)
+def test_keys_the_run_would_ignore_or_cannot_hold_are_refused(tmp_path, text, match):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ExoIlcInputError, match=match):
+        load_scenario(p)
+
+
+def test_the_paper_laws_options_stay_allowed_with_the_paper_law(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[law]\ntype = "sgn_pdd2_open_loop"\nbase = "feedforward"\n')
+    assert load_scenario(p).paper_law().options.base == "feedforward"

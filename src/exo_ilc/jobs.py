@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_ilc.config.scenario import Scenario, load_run_scenario
 from exo_ilc.interrupt import deferred_signals, received
 from exo_ilc.io import (
     TRAJECTORIES,
@@ -25,7 +26,6 @@ from exo_ilc.report.figures import (
     save_figure,
 )
 from exo_ilc.report.metrics import metrics_csv, run_json, summary_markdown
-from exo_ilc.scenario import Scenario, load_run_scenario
 from exo_ilc.sim.experiment import ScenarioResult, run_scenario
 
 __all__ = ["paper_job", "write_outputs", "TRAJECTORIES", "PLAYBACK", "JobOutcome"]
@@ -117,11 +117,21 @@ def write_outputs(
     files.append(path)
     if result.arms is not None and any(r.trials for r in result.runs.values()):
         files.append(_save_trajectories(out_dir, result))
-    law = scenario.law()
+    reference = scenario.reference()
+    law = {"type": scenario.law_name, "params": scenario.law_params}
+    if scenario.law_name.startswith("sgn_pdd2"):
+        law.update(scenario.paper_law().describe())
     extra = {
         "kind": "exo-ilc paper",
         "scenario_source": scenario.source,
-        "law": law.describe(),
+        "law": law,
+        # What ran, which a reference file decides (run.duration is the quintic's).
+        "reference": {
+            "name": reference.name,
+            "duration": reference.duration,
+            "dt": reference.dt,
+            "samples": len(reference.t),
+        },
         "run_seconds": result.seconds,
         "total_seconds": time.perf_counter() - started,
         "iterations_completed": {p: r.iterations for p, r in result.runs.items()},

@@ -1,28 +1,29 @@
 """The one law registry: every learning law by name, with its gains and what it needs.
 
 Every command (``paper``, ``compare``, ``analyze``, ``study``, sessions, cohorts) builds its
-laws here, so a law added once is available everywhere, and a scenario file's ``[law] type``
-takes any name of :data:`LAWS` with that law's gains in ``[law.params]``.
-
-A law is built from a :class:`LawContext`: plain data about the problem (feedback gains,
-sample time, number of samples, the paper's law as the scenario configures it) plus
-*providers*, callables the simulation layer hands in for laws that need a model of the arm
-(this package never imports Pinocchio or the simulator).
+laws through :func:`make_law`, so a law added once is available everywhere, and a scenario
+file's ``[law] type`` takes any name of :data:`LAWS` with that law's gains in
+``[law.params]``. ``exo-ilc laws`` lists them. What an entry holds is defined in
+:mod:`exo_ilc.control.lawspec`.
 """
 
 from __future__ import annotations
 
-import copy
-import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from exo_ilc.control.assist import AssistForgetting, AssistNormOptimal, AssistOptions
-from exo_ilc.control.base import LearningLaw, PDFeedback
+from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.laws import PDD2, NoLearning, PDType, PType, QFiltered
-from exo_ilc.control.lifted import lifted_closed_loop
+from exo_ilc.control.lawspec import (
+    REGISTRY,
+    LawContext,
+    LawSpec,
+    LawWrappers,
+    Param,
+    check_params,
+    make_law,
+    register,
+)
 from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.control.newton import NewtonILC
 from exo_ilc.control.sgn_pdd2 import SgnPDD2
@@ -31,235 +32,18 @@ from exo_ilc.errors import ExoIlcInputError
 __all__ = [
     "LawContext",
     "LawSpec",
+    "LawWrappers",
     "Param",
     "REGISTRY",
     "LAWS",
     "LINEAR_LAWS",
+    "SELF_LIMITING_LAWS",
+    "DEFAULT_COHORT_LAWS",
+    "DEFAULT_SESSION_LAW",
     "register",
     "make_law",
     "check_params",
 ]
-
-
-@dataclass(frozen=True)
-class LawContext:
-    """What a law may be built from.
-
-    Attributes
-    ----------
-    feedback : PDFeedback
-        The current-trial PD feedback of the scenario (eq. 20).
-    dt : float
-        Sample time (s).
-    n_samples : int
-        Samples per trial.
-    paper_law : SgnPDD2 or None
-        The paper's law with the scenario's schedules and options.
-    providers : mapping of str to callable
-        Models of the arm supplied by the simulation layer (for example ``"ltv_model"`` or
-        ``"torque_map"``); a law that needs one that is missing says so.
-    """
-
-    feedback: PDFeedback
-    dt: float
-    n_samples: int
-    paper_law: SgnPDD2 | None = None
-    providers: Mapping[str, Callable] = field(default_factory=dict)
-
-    @property
-    def n(self) -> int:
-        """Number of joints."""
-        return int(self.feedback.kp.size)
-
-    def lifted(self):
-        """Lifted LTI models of the PD-closed linearized loop, one per joint."""
-        return lifted_closed_loop(self.dt, self.feedback.kp, self.feedback.kv, self.n_samples)
-
-    def provider(self, name: str, law: str) -> Callable:
-        """The provider called ``name``; an error naming the law when it is missing.
-
-        Parameters
-        ----------
-        name : str
-            Provider name (e.g. ``"patient_model"``).
-        law : str
-            The law asking (named in the error).
-        """
-        if name not in self.providers:
-            raise ExoIlcInputError(
-                f"law {law!r} needs a model of the arm ({name!r}) that only the nonlinear "
-                "plant or a session supplies"
-            )
-        return self.providers[name]
-
-
-@dataclass(frozen=True)
-class Param:
-    """One gain or option of a law, as a scenario file may set it.
-
-    Attributes
-    ----------
-    default : float, str or None
-        Default value; the strings ``"kp"`` and ``"kv"`` stand for the feedback gains.
-    lo, hi : float
-        Allowed range (closed) of each entry.
-    per_joint : bool
-        Whether a list of one value per joint is accepted besides a single value.
-    open_lo : bool
-        Whether ``lo`` itself is excluded.
-    """
-
-    default: object
-    lo: float = -math.inf
-    hi: float = math.inf
-    per_joint: bool = True
-    open_lo: bool = False
-
-    def check(self, value, where: str, n: int):
-        """Validate ``value``; returns a float or an (n,) array.
-
-        Parameters
-        ----------
-        value : float or list of float
-            The value read from a configuration.
-        where : str
-            Key path named in the error.
-        n : int
-            Number of joints (for per-joint values).
-        """
-        values = value if isinstance(value, list | tuple) else [value]
-        if isinstance(value, list | tuple) and (not self.per_joint or len(values) != n):
-            want = f"a number or {n} numbers" if self.per_joint else "a number"
-            raise ExoIlcInputError(f"{where}: expected {want}, got {value!r}")
-        for v in values:
-            if isinstance(v, bool) or not isinstance(v, int | float | np.floating):
-                raise ExoIlcInputError(f"{where}: expected a number, got {v!r}")
-            bad = (
-                not math.isfinite(v)
-                or v < self.lo
-                or v > self.hi
-                or (self.open_lo and v == self.lo)
-            )
-            if bad:
-                rng = f"{'(' if self.open_lo else '['}{self.lo:g}, {self.hi:g}]"
-                raise ExoIlcInputError(f"{where}: {v!r} is outside {rng}")
-        return np.asarray(values, float) if isinstance(value, list | tuple) else float(value)
-
-
-@dataclass(frozen=True)
-class LawSpec:
-    """A registered law.
-
-    Attributes
-    ----------
-    name : str
-    summary : str
-        One line for help texts and the README.
-    build : callable
-        ``build(context, params) -> (law, feedback)``; ``params`` are validated values of
-        :attr:`params` (defaults filled in).
-    params : mapping of str to Param
-    linear : bool
-        Whether its update is linear in the errors (the lifted analysis applies).
-    needs : tuple of str
-        Providers it cannot run without (see :class:`LawContext`).
-    """
-
-    name: str
-    summary: str
-    build: Callable[[LawContext, dict], tuple[LearningLaw, PDFeedback]]
-    params: Mapping[str, Param] = field(default_factory=dict)
-    linear: bool = False
-    needs: tuple[str, ...] = ()
-
-
-#: Name -> LawSpec, in the order tables list them.
-REGISTRY: dict[str, LawSpec] = {}
-
-
-def register(spec: LawSpec) -> LawSpec:
-    """Add a law to the registry (a name may be registered once).
-
-    Parameters
-    ----------
-    spec : LawSpec
-
-    Returns
-    -------
-    LawSpec
-    """
-    if spec.name in REGISTRY:
-        raise ValueError(f"law {spec.name!r} is registered twice")
-    REGISTRY[spec.name] = spec
-    return spec
-
-
-def check_params(name: str, params: Mapping | None, n: int, where: str = "law.params") -> dict:
-    """Validated parameters of law ``name`` with defaults filled in.
-
-    Parameters
-    ----------
-    name : str
-        A registered law.
-    params : mapping or None
-        User values; unknown keys are errors.
-    n : int
-        Number of joints.
-    where : str
-        Prefix of error messages (file and key).
-
-    Returns
-    -------
-    dict
-    """
-    spec = _spec(name)
-    params = dict(params or {})
-    unknown = sorted(set(params) - set(spec.params))
-    if unknown:
-        known = ", ".join(spec.params) or "none"
-        raise ExoIlcInputError(
-            f"{where}.{unknown[0]}: not a parameter of {name!r} (known: {known})"
-        )
-    out = {}
-    for key, p in spec.params.items():
-        out[key] = p.check(params[key], f"{where}.{key}", n) if key in params else p.default
-    return out
-
-
-def _spec(name: str) -> LawSpec:
-    if name not in REGISTRY:
-        raise ExoIlcInputError(f"unknown law {name!r} (one of {', '.join(REGISTRY)})")
-    return REGISTRY[name]
-
-
-def make_law(name: str, context: LawContext, params: Mapping | None = None):
-    """The law called ``name`` and the feedback it runs with.
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`LAWS`.
-    context : LawContext
-    params : mapping, optional
-        The law's gains (see its :class:`LawSpec`); defaults where omitted.
-
-    Returns
-    -------
-    law : LearningLaw
-    feedback : PDFeedback
-        Usually ``context.feedback``; the open-loop variant of the paper's law runs without.
-    """
-    spec = _spec(name)
-    values = check_params(name, params, context.n)
-    fb = context.feedback
-    for key, v in values.items():  # "kp"/"kv" defaults stand for the feedback gains
-        if isinstance(v, str):
-            values[key] = {"kp": fb.kp, "kv": fb.kv}[v]
-    law, feedback = spec.build(context, values)
-    if law.name != name:  # e.g. the open-loop variant of the paper's law: a renamed copy
-        law = copy.copy(law)
-        law.name = name
-    return law, feedback
 
 
 def _paper(ctx: LawContext) -> SgnPDD2:
@@ -273,7 +57,10 @@ _POS = {"lo": 0.0, "open_lo": True}
 
 register(
     LawSpec(
-        "sgn_pdd2", "the paper's sgnPDD2 law (eq. 12, 13, 21)", lambda c, p: (_paper(c), c.feedback)
+        "sgn_pdd2",
+        "the paper's sgnPDD2 law (eq. 12, 13, 21)",
+        lambda c, p: (_paper(c), c.feedback),
+        cohort_default=True,
     )
 )
 register(
@@ -306,6 +93,7 @@ register(
         lambda c, p: (PDType(p["gp"], p["gd"], n=c.n), c.feedback),
         {"gp": _GAIN, "gd": Param("kv", lo=0.0, hi=1e6)},
         linear=True,
+        cohort_default=True,
     )
 )
 register(
@@ -315,6 +103,7 @@ register(
         lambda c, p: (PDD2(p["gp"], p["gd"], p["gdd"], n=c.n, feedback=c.feedback), c.feedback),
         {"gp": _GAIN, "gd": Param("kv", lo=0.0, hi=1e6), "gdd": Param(0.5, lo=0.0, hi=10.0)},
         linear=True,
+        cohort_default=True,
     )
 )
 register(
@@ -343,6 +132,7 @@ register(
             "r": Param(1e-10, hi=1e12, per_joint=False, **_POS),
         },
         linear=True,
+        cohort_default=True,
     )
 )
 register(
@@ -376,6 +166,7 @@ register(
             "cutoff_hz": Param(10.0, hi=1e4, per_joint=False, **_POS),
         },
         linear=True,
+        cohort_default=True,
     )
 )
 
@@ -446,7 +237,7 @@ register(
 )
 
 
-# --- constrained learning (control/constraints.py, issue 10) ---
+# --- constrained learning (control/constraints.py) ---
 def _constrained(c: LawContext, p: dict):
     from exo_ilc.control.constraints import ConstrainedNormOptimal
 
@@ -467,14 +258,24 @@ register(
             "r": Param(1e-5, hi=1e12, per_joint=False, **_POS),
             "margin": Param(0.995, hi=1.0, per_joint=False, **_POS),
         },
+        self_limiting=True,
     )
 )
 
 
-def _newton(adaptive: bool):
+def _newton(name: str, adaptive: bool = False, constrained: bool = False):
+    """The builder of a Newton-type law (the one place NewtonILC is built)."""
+
     def build(c: LawContext, p: dict):
-        name = "newton_ilc_adaptive_ct" if adaptive else "newton_ilc"
         model = c.provider("patient_model", name)(c.feedback, adaptive=adaptive)
+        limits = {}
+        if constrained:  # without a "trial_torque_map" (no limits) it is newton_ilc
+            limits = {
+                "torque_map": c.providers.get("trial_torque_map"),
+                "feedback": c.feedback,
+                "margin": p["margin"],
+                "qp_r": p["qp_r"],
+            }
         law = NewtonILC(
             model,
             q=p["q"],
@@ -482,6 +283,7 @@ def _newton(adaptive: bool):
             inner_iterations=int(p["inner_iterations"]),
             inner_threshold=p["inner_threshold"],
             name=name,
+            **limits,
         )
         return law, c.feedback
 
@@ -499,38 +301,21 @@ register(
         "newton_ilc",
         "Newton-type ILC: norm-optimal on the patient's arm identified from the trials and "
         "re-linearized along the last one",
-        _newton(False),
+        _newton("newton_ilc"),
         _NEWTON_PARAMS,
         needs=("patient_model",),
+        session_default=True,
     )
 )
 register(
     LawSpec(
         "newton_ilc_adaptive_ct",
         "newton_ilc, and the identified arm also replaces the computed-torque model",
-        _newton(True),
+        _newton("newton_ilc_adaptive_ct", adaptive=True),
         _NEWTON_PARAMS,
         needs=("patient_model",),
     )
 )
-
-
-def _constrained_newton(c: LawContext, p: dict):
-    name = "constrained_newton_ilc"
-    model = c.provider("patient_model", name)(c.feedback, adaptive=False)
-    law = NewtonILC(
-        model,
-        q=p["q"],
-        r=p["r"],
-        inner_iterations=int(p["inner_iterations"]),
-        inner_threshold=p["inner_threshold"],
-        name=name,
-        torque_map=c.providers.get("trial_torque_map"),  # None: no limits, newton_ilc
-        feedback=c.feedback,
-        margin=p["margin"],
-        qp_r=p["qp_r"],
-    )
-    return law, c.feedback
 
 
 register(
@@ -538,13 +323,14 @@ register(
         "constrained_newton_ilc",
         "newton_ilc whose step is a sparse QP (OSQP) with the torque limits on the "
         "re-linearized coupled closed loop; newton_ilc where the actuators have no limits",
-        _constrained_newton,
+        _newton("constrained_newton_ilc", constrained=True),
         {
             **_NEWTON_PARAMS,
             "margin": Param(0.995, hi=1.0, per_joint=False, **_POS),
             "qp_r": Param(1e-5, hi=1e12, per_joint=False, **_POS),
         },
         needs=("patient_model",),
+        self_limiting=True,
     )
 )
 
@@ -552,3 +338,11 @@ register(
 LAWS = tuple(REGISTRY)
 #: The laws whose update is linear in the errors (lifted analysis applies).
 LINEAR_LAWS = tuple(name for name, spec in REGISTRY.items() if spec.linear)
+#: The laws that keep within the torque limits by themselves (never wrapped in anti-windup).
+SELF_LIMITING_LAWS = tuple(name for name, spec in REGISTRY.items() if spec.self_limiting)
+#: The laws ``exo-ilc cohort`` runs by default: the paper's law, the classical Arimoto PD-type,
+#: the linear PDD2, norm-optimal and the Q-filtered inverse model (the model-free and
+#: model-based laws that reach the tolerance on the mismatched nonlinear arm in ``compare``).
+DEFAULT_COHORT_LAWS = tuple(name for name, spec in REGISTRY.items() if spec.cohort_default)
+#: The law a new session learns with when none is named.
+DEFAULT_SESSION_LAW = next(name for name, spec in REGISTRY.items() if spec.session_default)

@@ -26,17 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.control.registry import LAWS
+from exo_ilc.config.checks import check_names, merge
+from exo_ilc.config.scenario import Scenario, load_scenario
+from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
-from exo_ilc.scenario import Scenario, _merge, load_scenario
-from exo_ilc.sim.experiment import build_arms, build_plant
-from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.patients import Population, VirtualPatient, draw_patients
 from exo_ilc.sim.plants import Plant
-from exo_ilc.sim.providers import law_providers
 from exo_ilc.sim.runner import RunOutcome, Task, TaskStore, run_tasks
-from exo_ilc.sim.scenarios import build_law, learning_options
+from exo_ilc.sim.setup import setup_run
 
 __all__ = [
     "DEFAULT_LAWS",
@@ -55,10 +53,8 @@ __all__ = [
     "gain_mismatch",
 ]
 
-#: The laws a cohort runs by default: the paper's law, the classical Arimoto PD-type, the
-#: linear PDD2, norm-optimal and the Q-filtered inverse model (the model-free and model-based
-#: laws that reach the tolerance on the mismatched nonlinear arm in ``exo-ilc compare``).
-DEFAULT_LAWS = ("sgn_pdd2", "pd_type", "pdd2_linear", "norm_optimal", "q_filtered_inverse_model")
+#: The laws a cohort runs by default (the registry's ``cohort_default`` laws).
+DEFAULT_LAWS = DEFAULT_COHORT_LAWS
 
 #: The first columns of cohort.csv (a contract).
 CSV_HEAD = (
@@ -228,11 +224,13 @@ def gain_mismatch(arms, reference, stride: int = 10) -> float:
 
 def patient_scenario(settings: CohortSettings, patient: VirtualPatient) -> Scenario:
     """The cohort's scenario with this patient's arm, on the nonlinear plant only."""
-    config = _merge(copy.deepcopy(settings.config), patient.scenario_override())
-    config["run"]["plants"] = ["nonlinear"]
-    config["run"]["iterations"] = int(settings.iterations)
     base_dir = Path(settings.base_dir) if settings.base_dir else None
-    return Scenario(config, f"cohort patient {patient.index}", base_dir)
+    override = merge(
+        patient.scenario_override(),
+        {"run": {"plants": ["nonlinear"], "iterations": int(settings.iterations)}},
+    )
+    scenario = Scenario(settings.config, f"cohort patient {patient.index}", base_dir)
+    return scenario.with_config(override)
 
 
 def _never(x):
@@ -258,20 +256,18 @@ def run_patient_law(patient: VirtualPatient, law: str, settings: CohortSettings)
     """
     start = time.perf_counter()
     scenario = patient_scenario(settings, patient)
-    ref = scenario.reference()
     tol = scenario.tolerance
-    arms = build_arms(scenario)  # in memory, on this worker
-    inner = build_plant(scenario, "nonlinear", arms)
-    plant = _RecordingPlant(inner)
+    # In memory, on this worker; the law's own defaults unless the scenario names this law.
+    setup = setup_run(
+        scenario, "nonlinear", law=law, seed=patient.noise_seed, wrap_plant=_RecordingPlant
+    )
+    ref, arms, plant = setup.reference, setup.arms, setup.plant
     mismatch = torque_mismatch(arms, ref)
     gain = gain_mismatch(arms, ref)
-    options = learning_options(scenario, ref, seed=patient.noise_seed)
-    providers = law_providers(inner, ref, arms, options.get("before_trial"))
-    learner, feedback = build_law(scenario, law, providers=providers)
     learn_start = time.perf_counter()
-    run = run_learning(plant, learner, feedback, ref, settings.iterations, **options)
+    run = setup.run(settings.iterations)
     learning_seconds = time.perf_counter() - learn_start
-    if run.stopped and "interrupted" in run.stopped:
+    if run.interrupted:
         raise KeyboardInterrupt(run.stopped)  # never store a run cut short by Ctrl-C
     if run.iterations:
         err = run.records["max_abs_error"]
@@ -462,14 +458,40 @@ class CohortResult:
 
 
 def check_laws(laws) -> tuple[str, ...]:
-    """Validate law names (an error names the first unknown one)."""
-    laws = tuple(laws)
-    for name in laws:
-        if name not in LAWS:
-            raise ExoIlcInputError(f"--laws: unknown law {name!r} (one of {', '.join(LAWS)})")
-    if not laws:
-        raise ExoIlcInputError("--laws: no law given")
-    return laws
+    """Validate law names: known, none repeated (an error names the first bad one).
+
+    Parameters
+    ----------
+    laws : iterable of str
+    """
+    try:
+        return check_names(laws, LAWS, "law")
+    except ExoIlcInputError as exc:
+        raise ExoIlcInputError(f"--laws: {exc}") from None
+
+
+def _claim_folder(out: Path, manifest: Path) -> dict | None:
+    """The manifest of the cohort in ``out``, None for a new or empty folder.
+
+    A folder that holds anything but a cohort (no readable ``cohort.json``: the user's own
+    files, a session, another command's outputs) is refused with nothing touched.
+    """
+    if out.exists() and not out.is_dir():
+        raise ExoIlcInputError(f"--out {str(out)!r}: exists and is not a folder")
+    if not out.is_dir() or not any(out.iterdir()):
+        return None
+    if not manifest.is_file():
+        raise ExoIlcInputError(
+            f"--out {str(out)!r}: the folder is not empty and holds no cohort (no "
+            f"{manifest.name}); choose a new or empty folder"
+        )
+    try:
+        before = json.loads(manifest.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ExoIlcInputError(f"{manifest}: not a cohort manifest ({exc})") from None
+    if not isinstance(before, dict) or not {"config", "iterations", "seed"} <= set(before):
+        raise ExoIlcInputError(f"{manifest}: not a cohort manifest (keys missing)")
+    return before
 
 
 def run_cohort(
@@ -532,12 +554,12 @@ def run_cohort(
     )
     cohort = draw_patients(patients, seed, settings.population)
     out = Path(out)
+    manifest = out / "cohort.json"
+    before = _claim_folder(out, manifest)
     out.mkdir(parents=True, exist_ok=True)
     store = TaskStore(out / "tasks")
-    manifest = out / "cohort.json"
     described = settings.describe()
-    if resume and manifest.exists():
-        before = json.loads(manifest.read_text())
+    if resume and before is not None:
 
         def canon(x):  # as JSON text: NaN (a schedule's hole) equals NaN
             return json.dumps(x, sort_keys=True, allow_nan=True)

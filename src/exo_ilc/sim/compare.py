@@ -1,6 +1,6 @@
 """Every law on every robustness scenario: ``exo-ilc compare``.
 
-The scenarios are data (``scenarios/robustness.toml``, see :mod:`exo_ilc.sim.scenarios`):
+The scenarios are data (``scenarios/robustness.toml``, see :mod:`exo_ilc.config.robustness`):
 the paper's scenario (or the user's) with a patient mismatch, weak actuators, sensor noise,
 random initial offsets or a trial-varying disturbance applied. The laws come from the law
 registry (:mod:`exo_ilc.control.registry`).
@@ -14,14 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exo_ilc.control.registry import LAWS, REGISTRY
-from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.scenario import Scenario, load_scenario
-from exo_ilc.sim.experiment import build_arms, build_plant
-from exo_ilc.sim.learning import LearningRun, run_learning
-from exo_ilc.sim.providers import law_providers
+from exo_ilc.config.checks import check_names
+from exo_ilc.config.robustness import SCENARIOS, case_scenario
+from exo_ilc.config.scenario import Scenario, load_scenario
+from exo_ilc.control.registry import LAWS
+from exo_ilc.sim.learning import LearningRun
 from exo_ilc.sim.runner import Task, run_tasks
-from exo_ilc.sim.scenarios import SCENARIOS, build_law, case_scenario, learning_options
+from exo_ilc.sim.setup import setup_run
 
 __all__ = [
     "COMPARE_COLUMNS",
@@ -99,24 +98,11 @@ def run_case(
     """
     base = Scenario(config) if config is not None else load_scenario()
     scenario = case_scenario(base, scenario_name)
-    plant_name = scenario.config["run"]["plants"][0]
-    ref = scenario.reference()
     folder = None if workdir is None else f"{workdir}/{scenario_name}_{law_name}"
-    arms = build_arms(scenario, folder)  # in memory unless a folder is asked for
-    plant = build_plant(scenario, plant_name, arms)
-    options = learning_options(scenario, ref, seed)
-    providers = law_providers(plant, ref, arms, options.get("before_trial"))
-    needs = REGISTRY[law_name].needs if law_name in REGISTRY else ()
-    missing = [name for name in needs if name not in providers]
-    if missing:  # e.g. a law that learns the patient's arm, on the linearized plant
-        run = LearningRun(plant=plant.name, law=law_name)
-        run.stopped = (
-            f"not run: the law needs {', '.join(missing)}, which the {plant.name} plant has not"
-        )
-        return CaseResult(law_name, scenario_name, plant.name, run)
-    law, fb = build_law(scenario, law_name, {}, providers, anti_windup)
-    run = run_learning(plant, law, fb, ref, iterations, **options)
-    return CaseResult(law_name, scenario_name, plant.name, run)
+    # The scenario's own law keeps its [law.params]; any other law runs with its defaults.
+    setup = setup_run(scenario, law=law_name, seed=seed, anti_windup=anti_windup, workdir=folder)
+    run = setup.run(iterations)
+    return CaseResult(law_name, scenario_name, setup.plant.name, run)
 
 
 def _monotonic(run: LearningRun) -> bool:
@@ -161,7 +147,7 @@ def compare_csv(results: list[CaseResult], tolerance: float) -> str:
 
 
 def _interrupted(result: CaseResult) -> bool:
-    return bool(result.run.stopped and "interrupted" in result.run.stopped)
+    return result.run.interrupted
 
 
 #: Columns of compare_iterations.csv: one row per law, scenario, iteration and joint.
@@ -231,12 +217,8 @@ def compare(
         In the order laws x scenarios. After a SIGINT or SIGTERM only the cases that ran
         (completely or up to the interruption) are returned.
     """
-    for name in laws:
-        if name not in LAWS:
-            raise ExoIlcInputError(f"unknown law {name!r} (one of {', '.join(LAWS)})")
-    for name in scenarios:
-        if name not in SCENARIOS:
-            raise ExoIlcInputError(f"unknown scenario {name!r} (one of {', '.join(SCENARIOS)})")
+    laws = check_names(laws, LAWS, "law")
+    scenarios = check_names(scenarios, SCENARIOS, "scenario")
     tasks = [
         Task(
             f"{sc}.{law}",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from numba import njit
@@ -19,7 +20,21 @@ from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plants import Plant
 
-__all__ = ["LearningRun", "run_learning", "RECORD_KEYS"]
+__all__ = ["LearningRun", "StopReason", "run_learning", "RECORD_KEYS"]
+
+
+class StopReason(StrEnum):
+    """Why a learning run ended before its last iteration (:attr:`LearningRun.stop`)."""
+
+    #: A trial left the safety bound or the simulation failed (the records so far are kept).
+    DIVERGED = "diverged"
+    #: The law produced a non-finite feedforward.
+    NON_FINITE = "non_finite"
+    #: The user stopped it (Ctrl-C, SIGTERM).
+    INTERRUPTED = "interrupted"
+    #: It did not start: the law needs a model of the arm that the plant cannot supply.
+    NOT_RUN = "not_run"
+
 
 #: Per-iteration, per-joint records of a run.
 RECORD_KEYS = (
@@ -101,7 +116,9 @@ class LearningRun:
     torques : dict of int to (N, n) arrays
         Joint torques of the kept iterations (nonlinear plant).
     stopped : str or None
-        Why the run stopped early, if it did.
+        Why the run stopped early, if it did (a sentence for people).
+    stop : StopReason or None
+        The same as a value for programs.
     effort : dict of str to (K, n) arrays
         ``"robot"`` and ``"patient"``: int |tau| dt per iteration and joint (N m s), when the
         plant reports its torque (nonlinear plant; patient zeros without a patient), else
@@ -116,6 +133,12 @@ class LearningRun:
     torques: dict = field(default_factory=dict)
     stopped: str | None = None
     effort: dict = field(default_factory=dict)
+    stop: StopReason | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether the user stopped the run."""
+        return self.stop is StopReason.INTERRUPTED
 
     @property
     def iterations(self) -> int:
@@ -262,7 +285,7 @@ def run_learning(
             try:
                 row, u_next = iteration(k, u_ff)
             except SimulationDiverged as exc:
-                run.stopped = f"iteration {k}: {exc}"
+                run.stop, run.stopped = StopReason.DIVERGED, f"iteration {k}: {exc}"
                 break
             if k in keep:
                 run.trials[k] = row["data"]
@@ -273,9 +296,11 @@ def run_learning(
             if row["controller"] is not None:
                 plant.use_controller(row["controller"])
             if not row["finite_next"]:
+                run.stop = StopReason.NON_FINITE
                 run.stopped = f"iteration {k}: the law produced a non-finite feedforward"
                 break
     except KeyboardInterrupt:
+        run.stop = StopReason.INTERRUPTED
         run.stopped = f"interrupted by the user during iteration {len(history) + 1}"
         for kept in (run.trials, run.torques):  # a trial stored just before the signal
             for k in [k for k in kept if k > len(history)]:

@@ -30,7 +30,7 @@ from scipy.signal import savgol_filter
 
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.ltv import LTVLifted
-from exo_ilc.control.newton import LearnedModel, NewtonILC
+from exo_ilc.control.newton import LearnedModel
 from exo_ilc.dynamics.identification import Identification, PatientIdentifier
 from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel
@@ -38,7 +38,7 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plants import NonlinearPlant, StateBound
 
-__all__ = ["PatientModelOptions", "PatientModel", "newton_ilc", "PatientCase", "run_patient_case"]
+__all__ = ["PatientModelOptions", "PatientModel"]
 
 
 @dataclass(frozen=True)
@@ -373,151 +373,3 @@ class PatientModel:
         LTVLifted
         """
         return self(trial).lifted
-
-
-def newton_ilc(
-    reference: Reference,
-    feedback: PDFeedback,
-    nominal: ArmModel,
-    *,
-    adaptive: bool = False,
-    q: float = 1.0,
-    r: float = 1e-8,
-    inner_iterations: int = 8,
-    inner_threshold: float = 1e-2,
-    options: PatientModelOptions | None = None,
-) -> tuple[NewtonILC, PatientModel]:
-    """The learned law from scenario-level inputs: Newton-type ILC on the patient model.
-
-    Parameters
-    ----------
-    reference : Reference
-    feedback : PDFeedback
-        The plant's PD gains (eq. 20).
-    nominal : ArmModel
-        The nominal arm (prior, first computed-torque model).
-    adaptive : bool
-        Adaptive computed torque: the identified arm replaces the controller's model between
-        trials (law name ``newton_ilc_adaptive_ct``).
-    q, r, inner_iterations, inner_threshold
-        See :class:`~exo_ilc.control.newton.NewtonILC`.
-    options : PatientModelOptions, optional
-        Identification options (``adaptive`` here overrides theirs).
-
-    Returns
-    -------
-    law : NewtonILC
-    provider : PatientModel
-        Holds the identification history (for reports).
-    """
-    base = options or PatientModelOptions()
-    opts = PatientModelOptions(**{**base.__dict__, "adaptive": adaptive})
-    provider = PatientModel(nominal, reference, feedback, opts)
-    name = "newton_ilc_adaptive_ct" if adaptive else "newton_ilc"
-    law = NewtonILC(
-        provider,
-        q=q,
-        r=r,
-        inner_iterations=inner_iterations,
-        inner_threshold=inner_threshold,
-        name=name,
-    )
-    return law, provider
-
-
-@dataclass
-class PatientCase:
-    """One learned case: the run, the provider (identification history) and the arms.
-
-    Attributes
-    ----------
-    run : LearningRun
-    provider : PatientModel or None
-        None for laws that learn no model.
-    arms : ScenarioArms
-        The nominal arm and the true patient.
-    """
-
-    run: object
-    provider: PatientModel | None
-    arms: object
-
-
-def run_patient_case(
-    scenario_name: str,
-    law: str = "newton_ilc",
-    iterations: int = 6,
-    seed: int = 0,
-    config: dict | None = None,
-    override: dict | None = None,
-    workdir: str | None = None,
-    progress: bool = False,
-    **law_options,
-):
-    """One robustness scenario learned by a law of this module (or a registered law).
-
-    Parameters
-    ----------
-    scenario_name : str
-        One of :data:`exo_ilc.sim.scenarios.SCENARIOS` (nonlinear ones for the learned laws).
-    law : str
-        ``"newton_ilc"``, ``"newton_ilc_adaptive_ct"`` or any registered law (built with its
-        defaults, e.g. ``"norm_optimal"`` on the nominal model for contrast).
-    iterations : int
-    seed : int
-    config : dict, optional
-        The user's scenario (default the paper's).
-    override : dict, optional
-        Scenario keys set on top of the robustness scenario (e.g. another mismatch, or a
-        shorter ``run.duration``).
-    workdir : str, optional
-        Folder for the URDF files; a temporary one when omitted.
-    progress : bool
-    **law_options
-        Keyword arguments of :func:`newton_ilc`.
-
-    Returns
-    -------
-    PatientCase
-    """
-    import copy
-    import tempfile
-
-    from exo_ilc.scenario import Scenario, _merge, load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.learning import run_learning
-    from exo_ilc.sim.scenarios import build_law, case_scenario, learning_options
-
-    base = Scenario(config) if config is not None else load_scenario()
-    scenario = case_scenario(base, scenario_name)
-    if override:
-        cfg = _merge(copy.deepcopy(scenario.config), override)
-        scenario = Scenario(cfg, scenario.source, scenario.base_dir)
-    ref = scenario.reference()
-    plant_name = scenario.config["run"]["plants"][0]
-    with tempfile.TemporaryDirectory(prefix="exo_ilc_patient_") as tmp:
-        folder = workdir if workdir is not None else tmp
-        arms = build_arms(scenario, f"{folder}/{scenario_name}_{law}")
-        plant = build_plant(scenario, plant_name, arms)
-        provider = None
-        if law in ("newton_ilc", "newton_ilc_adaptive_ct"):
-            the_law, provider = newton_ilc(
-                ref,
-                scenario.feedback(),
-                arms.nominal,
-                adaptive=law == "newton_ilc_adaptive_ct",
-                **law_options,
-            )
-            fb = scenario.feedback()
-        else:
-            the_law, fb = build_law(scenario, law, params={})
-        run = run_learning(
-            plant,
-            the_law,
-            fb,
-            ref,
-            iterations,
-            progress=progress,
-            **learning_options(scenario, ref, seed),
-        )
-    return PatientCase(run, provider, arms)

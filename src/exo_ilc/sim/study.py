@@ -11,15 +11,13 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-from dataclasses import replace
 
 import numpy as np
 
-from exo_ilc.control.sgn_pdd2 import SgnPDD2, SgnPDD2Options
-from exo_ilc.scenario import Scenario
-from exo_ilc.sim.experiment import build_plant
-from exo_ilc.sim.learning import run_learning
+from exo_ilc.config.scenario import Scenario
+from exo_ilc.control.sgn_pdd2 import SgnPDD2Options
 from exo_ilc.sim.runner import Task, run_tasks
+from exo_ilc.sim.setup import setup_run
 
 __all__ = ["ambiguity_study", "study_csv", "study_markdown", "STUDY_OPTIONS"]
 
@@ -32,17 +30,10 @@ def _study_row(scenario: Scenario, combo: tuple) -> dict | None:
 
     Returns None when the run completed no iteration.
     """
-    base_law = scenario.law()
-    plant = build_plant(scenario, "linearized")
-    ref, fb, K, tol = (
-        scenario.reference(),
-        scenario.feedback(),
-        scenario.iterations,
-        scenario.tolerance,
-    )
-    opts = replace(base_law.options, **dict(zip(STUDY_OPTIONS, combo, strict=True)))
-    law = SgnPDD2(base_law.M, base_law.M1, base_law.M2, n=ref.n, options=opts)
-    run = run_learning(plant, law, fb, ref, K)
+    options = dict(zip(STUDY_OPTIONS, combo, strict=True))
+    combination = scenario.overridden({"law": options}, "the study's options")
+    run = setup_run(combination, "linearized", law="sgn_pdd2").run()
+    tol = scenario.tolerance
     if run.iterations == 0:  # nothing to report for this combination
         return None
     err = run.records["max_abs_error"].max(axis=1)
@@ -60,11 +51,12 @@ def _study_row(scenario: Scenario, combo: tuple) -> dict | None:
         "band_max": float(err[run.iterations // 2 :].max()),
         "meets_paper": bool(np.all(worst[check - 1] < 2 * tol) and err[check - 1] < err[0]),
         "stopped": run.stopped or "",
+        "interrupted": run.interrupted,
     }
 
 
 def _interrupted(row: dict | None) -> bool:
-    return bool(row and "interrupted" in row["stopped"])
+    return bool(row and row["interrupted"])
 
 
 def ambiguity_study(
@@ -128,7 +120,8 @@ def study_csv(rows: list[dict]) -> str:
         Study rows.
     """
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    columns = [k for k in rows[0] if k != "interrupted"]  # "stopped" says it for people
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
     for row in rows:
         writer.writerow({k: ("never" if v is None else v) for k, v in row.items()})

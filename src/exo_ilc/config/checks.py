@@ -1,0 +1,340 @@
+"""The one validator: TOML keys of a scenario and the parameters of a law.
+
+Every check takes the value read from a file and the key path to name in an error, and returns
+the value (converted where a conversion is part of the rule). A bad value raises
+:class:`~exo_ilc.errors.ExoIlcInputError` with one line naming the key: wrong type, not finite,
+out of range, wrong length. The scenario schema (:mod:`exo_ilc.config.scenario`) and the law
+registry's :class:`~exo_ilc.control.registry.Param` are both built from these.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Mapping
+
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = [
+    "where",
+    "check_number",
+    "number",
+    "vector",
+    "choice",
+    "string",
+    "boolean",
+    "optional_vector",
+    "per_segment",
+    "validate",
+    "merge",
+    "check_names",
+]
+
+Check = Callable[[object, tuple], object]
+
+
+def where(path: tuple[str, ...]) -> str:
+    """A key path as written in an error (``"run.dt"``).
+
+    Parameters
+    ----------
+    path : tuple of str
+        The keys from the top of the file.
+    """
+    return ".".join(path)
+
+
+def _range_text(lo: float, hi: float, open_lo: bool) -> str:
+    return f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
+
+
+def check_number(
+    value,
+    name: str,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    integer: bool = False,
+    open_lo: bool = False,
+):
+    """``value`` if it is a finite number in the range, else one line naming ``name``.
+
+    Parameters
+    ----------
+    value : object
+        As read from TOML (booleans are not numbers).
+    name : str
+        The key named in an error.
+    lo, hi : float
+        The allowed range (closed unless ``open_lo``).
+    integer : bool
+        Whether only integers are allowed.
+    open_lo : bool
+        Whether ``lo`` itself is excluded.
+
+    Returns
+    -------
+    int or float
+        ``value`` unchanged.
+
+    Examples
+    --------
+    >>> check_number(10**400, "law.params.gp", 0.0, 1e6)
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: law.params.gp: 1000000000... (401 digits) is outside [0, 1e+06]
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        if type(value).__module__ == "numpy" and hasattr(value, "item"):
+            return check_number(value.item(), name, lo, hi, integer, open_lo)
+        raise ExoIlcInputError(f"{name}: expected a number, got {value!r}")
+    if integer and not isinstance(value, int):
+        raise ExoIlcInputError(f"{name}: expected an integer, got {value!r}")
+    try:
+        as_float = float(value)
+    except OverflowError:  # an integer beyond the floats' range
+        as_float = math.inf if value > 0 else -math.inf
+    bad = not math.isfinite(as_float) or as_float < lo or as_float > hi
+    if bad or (open_lo and as_float == lo):
+        shown = repr(value)
+        if len(shown) > 20:
+            shown = f"{shown[:10]}... ({len(shown)} digits)"
+        raise ExoIlcInputError(f"{name}: {shown} is outside {_range_text(lo, hi, open_lo)}")
+    return value
+
+
+def number(lo=-math.inf, hi=math.inf, integer=False, open_lo=False) -> Check:
+    """A check of one number in a range (see :func:`check_number`).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The allowed range.
+    integer : bool
+        Whether only integers are allowed.
+    open_lo : bool
+        Whether ``lo`` itself is excluded.
+    """
+
+    def check(value, path):
+        return check_number(value, where(path), lo, hi, integer, open_lo)
+
+    return check
+
+
+def _item_path(path: tuple, i: int) -> tuple:
+    return (*path[:-1], f"{path[-1]}[{i}]")
+
+
+def vector(length=None, lo=-math.inf, hi=math.inf, allow_nan=False, integer=False, minlen=1):
+    """A check of a list of numbers in a range.
+
+    Parameters
+    ----------
+    length : int, optional
+        The exact number of entries.
+    lo, hi : float
+        The range of each entry.
+    allow_nan : bool
+        Whether NaN entries are allowed (a schedule's "not set").
+    integer : bool
+        Whether only integers are allowed.
+    minlen : int
+        The fewest entries.
+    """
+    item = number(lo, hi, integer=integer)
+
+    def check(value, path):
+        if not isinstance(value, list):
+            raise ExoIlcInputError(f"{where(path)}: expected a list, got {value!r}")
+        if length is not None and len(value) != length:
+            raise ExoIlcInputError(f"{where(path)}: expected {length} entries, got {len(value)}")
+        if len(value) < minlen:
+            raise ExoIlcInputError(f"{where(path)}: expected at least {minlen} entries")
+        out = []
+        for i, v in enumerate(value):
+            if allow_nan and isinstance(v, float) and math.isnan(v):
+                out.append(v)
+            else:
+                out.append(item(v, _item_path(path, i)))
+        return out
+
+    return check
+
+
+def choice(*options) -> Check:
+    """A check that the value is one of ``options``.
+
+    Parameters
+    ----------
+    *options
+        The allowed values.
+    """
+
+    def check(value, path):
+        if value not in options:
+            raise ExoIlcInputError(f"{where(path)}: {value!r} is not one of {list(options)}")
+        return value
+
+    return check
+
+
+def string(value, path):
+    """Check that ``value`` is a string.
+
+    Parameters
+    ----------
+    value : object
+    path : tuple of str
+    """
+    if not isinstance(value, str):
+        raise ExoIlcInputError(f"{where(path)}: expected a string, got {value!r}")
+    return value
+
+
+def boolean(value, path):
+    """Check that ``value`` is true or false.
+
+    Parameters
+    ----------
+    value : object
+    path : tuple of str
+    """
+    if not isinstance(value, bool):
+        raise ExoIlcInputError(f"{where(path)}: expected true or false, got {value!r}")
+    return value
+
+
+def optional_vector(length, lo, hi, open_lo=False) -> Check:
+    """A check of an empty list (not set) or ``length`` numbers in the range.
+
+    Parameters
+    ----------
+    length : int
+    lo, hi : float
+    open_lo : bool
+    """
+    item = number(lo, hi, open_lo=open_lo)
+
+    def check(value, path):
+        if not isinstance(value, list) or len(value) not in (0, length):
+            raise ExoIlcInputError(f"{where(path)}: expected [] or {length} numbers, got {value!r}")
+        return [item(v, _item_path(path, i)) for i, v in enumerate(value)]
+
+    return check
+
+
+def per_segment(lo, hi, segments: int = 2) -> Check:
+    """A check of one number, or one number per segment (upper arm, forearm + hand).
+
+    Parameters
+    ----------
+    lo, hi : float
+    segments : int
+    """
+    one = number(lo, hi)
+    each = vector(segments, lo, hi)
+
+    def check(value, path):
+        return each(value, path) if isinstance(value, list) else one(value, path)
+
+    return check
+
+
+def validate(data, schema: Mapping, path: tuple, source: str) -> dict:
+    """``data`` checked against ``schema`` (nested tables of checks).
+
+    Parameters
+    ----------
+    data : dict
+        As read from TOML.
+    schema : mapping
+        Key -> check, or key -> nested schema.
+    path : tuple of str
+        Where ``data`` sits in the file.
+    source : str
+        The file (or option) named first in an error.
+
+    Returns
+    -------
+    dict
+        The checked values.
+    """
+    if not isinstance(data, dict):
+        raise ExoIlcInputError(f"{source}: [{where(path)}] must be a table")
+    out = {}
+    for key, value in data.items():
+        if key not in schema:
+            known = ", ".join(sorted(schema))
+            raise ExoIlcInputError(
+                f"{source}: unknown key {where((*path, key))!r} (known here: {known})"
+            )
+        check = schema[key]
+        if isinstance(check, dict):
+            out[key] = validate(value, check, (*path, key), source)
+        else:
+            try:
+                out[key] = check(value, (*path, key))
+            except ExoIlcInputError as exc:
+                raise ExoIlcInputError(f"{source}: {exc}") from None
+    return out
+
+
+def merge(base: dict, override: dict) -> dict:
+    """A copy of ``base`` with ``override`` applied key by key (tables merged).
+
+    Parameters
+    ----------
+    base, override : dict
+
+    Returns
+    -------
+    dict
+
+    Examples
+    --------
+    >>> merge({"run": {"dt": 1, "seed": 0}}, {"run": {"seed": 3}})
+    {'run': {'dt': 1, 'seed': 3}}
+    """
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def check_names(names, allowed, what: str) -> tuple[str, ...]:
+    """``names`` if each is one of ``allowed`` and none is repeated.
+
+    Parameters
+    ----------
+    names : iterable of str
+        E.g. the laws of ``--laws``.
+    allowed : iterable of str
+        The known names.
+    what : str
+        What they are, named in an error ("law", "scenario").
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> check_names(["a", "a"], ["a", "b"], "law")
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: law 'a' is named twice
+    """
+    allowed = tuple(allowed)
+    out: list[str] = []
+    for name in names:
+        if name not in allowed:
+            raise ExoIlcInputError(f"unknown {what} {name!r} (one of {', '.join(allowed)})")
+        if name in out:
+            raise ExoIlcInputError(f"{what} {name!r} is named twice")
+        out.append(name)
+    if not out:
+        raise ExoIlcInputError(f"no {what} named")
+    return tuple(out)

@@ -1,0 +1,489 @@
+"""Scenarios as data: the paper's values in a TOML file shipped with the package.
+
+:func:`load_scenario` reads the shipped ``scenarios/paper.toml``, overrides it key by key with
+a user's file, and validates every key (unknown keys, wrong types and out-of-range values are
+errors that name the file and the key). :class:`Scenario` builds the objects of a run from it:
+reference, feedback, law, disturbance, plants.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from exo_ilc.config.checks import (
+    boolean,
+    choice,
+    merge,
+    number,
+    optional_vector,
+    per_segment,
+    string,
+    validate,
+    vector,
+    where,
+)
+from exo_ilc.control.base import PDFeedback
+from exo_ilc.control.schedules import StepSchedule
+from exo_ilc.control.sgn_pdd2 import SgnPDD2, SgnPDD2Options
+from exo_ilc.disturbance import Disturbance, check_terms
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.reference import Reference
+
+__all__ = [
+    "load_scenario",
+    "load_run_scenario",
+    "Scenario",
+    "PAPER_SCENARIO",
+    "N_JOINTS",
+    "MAX_SAMPLES",
+]
+
+N_JOINTS = 3
+#: The plants a scenario can run on.
+PLANTS = ("linearized", "nonlinear")
+PAPER_SCENARIO = "paper.toml"
+#: Most samples per trial (run.duration / run.dt + 1): 10^6 samples are 8 MB per signal and
+#: joint, and a run keeps about a dozen signals per kept iteration.
+MAX_SAMPLES = 1_000_000
+
+
+def _law_params(value, path):
+    if not isinstance(value, dict):
+        raise ExoIlcInputError(f"{where(path)}: expected a table of the law's gains")
+    return value  # checked against the chosen law in Scenario.__post_init__
+
+
+def _plants(value, path):
+    if not isinstance(value, list) or not value:
+        raise ExoIlcInputError(f"{where(path)}: expected a non-empty list of plant names")
+    for v in value:
+        choice(*PLANTS)(v, path)
+    if len(set(value)) != len(value):
+        raise ExoIlcInputError(f"{where(path)}: a plant is listed twice")
+    return value
+
+
+def _terms(value, path):
+    if not isinstance(value, list):
+        raise ExoIlcInputError(f"{where(path)}: expected a list of term tables")
+    check_terms(value, where(path))
+    return value
+
+
+_OPTIONS = SgnPDD2Options.choices()
+
+
+def _law_type(value, path):
+    from exo_ilc.control.registry import LAWS
+
+    return choice(*LAWS)(value, path)
+
+
+_SCHEDULE = {"thresholds": vector(lo=0.0), "values": vector(lo=0.0, allow_nan=True)}
+
+SCHEMA = {
+    "run": {
+        "iterations": number(1, 100_000, integer=True),
+        "duration": number(0.0, 3600.0, open_lo=True),
+        "dt": number(0.0, 1.0, open_lo=True),
+        "tolerance": number(0.0, 10.0, open_lo=True),
+        "keep_iterations": vector(lo=1, integer=True, minlen=0),
+        "plants": _plants,
+        "seed": number(0, 2**63 - 1, integer=True),
+    },
+    "arm": {
+        "body_mass": number(20.0, 250.0),
+        "height": number(1.0, 2.3),
+        "table": choice("winter", "de_leva"),
+        "sex": choice("", "male", "female"),
+        "urdf": string,
+    },
+    "reference": {
+        "type": choice("quintic", "file"),
+        "q_initial": vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
+        "q_final": vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
+        "file": string,
+    },
+    "feedback": {
+        "kp": vector(N_JOINTS, 0.0, 1e6),
+        "kv": vector(N_JOINTS, 0.0, 1e6),
+    },
+    "law": {
+        "type": _law_type,
+        "params": _law_params,
+        **{name: choice(*allowed) for name, allowed in _OPTIONS.items()},
+        "sign_deadband": number(0.0, 1.0),
+        "forgetting_rate": number(0.0, 1.0),
+        "forgetting_cutoff_hz": number(0.0, 1e4, open_lo=True),
+        "M": _SCHEDULE,
+        "M1": _SCHEDULE,
+        "M2": _SCHEDULE,
+    },
+    "disturbance": {f"joint{j + 1}": _terms for j in range(N_JOINTS)},
+    "nonlinear": {
+        "patient_mass_factor": per_segment(0.1, 10.0),
+        "patient_length_factor": per_segment(0.5, 2.0),
+        "patient_com_shift": per_segment(-0.5, 0.5),
+        "saturate": boolean,
+        "effort_limit": optional_vector(N_JOINTS, 0.0, 1e4, open_lo=True),
+        "effort_fatigue": number(0.0, 0.5),
+        "anti_windup": choice("freeze", "project", "off"),
+        "with_disturbance": boolean,
+        "engine": choice("compiled", "pinocchio"),
+    },
+    "initial_state": {
+        "q_offset": vector(N_JOINTS, -1.0, 1.0),
+        "offset_sigma": number(0.0, 1.0),
+    },
+    "measurement": {
+        "q_noise_sigma": number(0.0, 1.0),
+        "derivative_window": number(0.0, 10.0),
+    },
+    "disturbance_variation": {
+        "scale_spread": number(0.0, 10.0),
+        "sine_amplitude": number(0.0, 1e3),
+    },
+    "patient": {  # exo_ilc.sim.human: the patient's voluntary torque
+        "capacity_start": number(0.0, 1.0),
+        "capacity_end": number(0.0, 1.0),
+        "capacity_trials": number(1, 100_000, integer=True),
+        "retention": number(0.0, 1.0, open_lo=True),
+        "error_gain": vector(N_JOINTS, 0.0, 1e6),
+        "velocity_gain": vector(N_JOINTS, 0.0, 1e6),
+        "lead": number(0.0, 10.0),
+        "slacking": number(0.0, 1.0),
+        "initial_effort": number(0.0, 1.0),
+    },
+    "safety": {
+        "max_abs_q": number(0.0, 1e6, open_lo=True),
+        "max_abs_qd": number(0.0, 1e6, open_lo=True),
+    },
+}
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ExoIlcInputError(f"scenario file not found: {str(path)!r}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ExoIlcInputError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """The paper's scenario, overridden key by key by the file at ``path`` if given.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A TOML file with any subset of the keys of the shipped ``paper.toml``.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ExoIlcInputError
+        Naming the file and the key: unknown keys, wrong types, values out of range.
+    """
+    shipped = resources.files("exo_ilc") / "scenarios" / PAPER_SCENARIO
+    with shipped.open("rb") as fh:
+        base = tomllib.load(fh)
+    base = validate(base, SCHEMA, (), PAPER_SCENARIO)
+    source = PAPER_SCENARIO
+    if path is not None:
+        path = Path(path)
+        user = validate(_read_toml(path), SCHEMA, (), str(path))
+        base = merge(base, user)
+        source = str(path)
+        _check_used(user, base, source)
+    return Scenario(base, source, Path(path).parent if path is not None else None)
+
+
+#: The keys of ``[law]`` that only the paper's law reads.
+PAPER_LAW_KEYS = (*_OPTIONS, "sign_deadband", "M", "M1", "M2")
+PAPER_LAWS = ("sgn_pdd2", "sgn_pdd2_open_loop")
+
+
+def _check_used(user: dict, config: dict, source: str) -> None:
+    """Refuse keys of a user's file that the run it describes would ignore."""
+    law = user.get("law", {})
+    if config["law"]["type"] not in PAPER_LAWS:
+        for key in PAPER_LAW_KEYS:
+            if key in law:
+                raise ExoIlcInputError(
+                    f"{source}: law.{key}: read by the paper's law only, and law.type is "
+                    f"{config['law']['type']!r} (remove the key, or set type = 'sgn_pdd2')"
+                )
+    keep = user.get("run", {}).get("keep_iterations", [])
+    iterations = config["run"]["iterations"]
+    for k in keep:
+        if k > iterations:
+            raise ExoIlcInputError(
+                f"{source}: run.keep_iterations: {k} is beyond run.iterations = {iterations}"
+            )
+
+
+def load_run_scenario(
+    path: str | Path | None = None, iterations: int | None = None, engine: str | None = None
+) -> Scenario:
+    """:func:`load_scenario` with the command-line overrides, every input checked.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A TOML file overriding the paper's scenario.
+    iterations : int, optional
+        ``--iterations``: overrides ``run.iterations`` (validated like the TOML key).
+    engine : {"compiled", "pinocchio"}, optional
+        ``--engine``: overrides ``nonlinear.engine``.
+
+    Returns
+    -------
+    Scenario
+        With its reference built once, so that a bad reference is refused before anything
+        is written.
+    """
+    scenario = load_scenario(path)
+    if iterations is not None:
+        scenario = scenario.overridden({"run": {"iterations": iterations}}, "--iterations")
+    if engine is not None:
+        scenario = scenario.overridden({"nonlinear": {"engine": engine}}, "--engine")
+    scenario.reference()  # every input is checked before anything is written
+    return scenario
+
+
+@dataclass
+class Scenario:
+    """A validated scenario and the objects it describes.
+
+    Attributes
+    ----------
+    config : dict
+        The full configuration (the paper's values overridden by the user's).
+    source : str
+        Where it came from.
+    base_dir : Path or None
+        Folder relative file names (reference file, URDF) are resolved from.
+    """
+
+    config: dict
+    source: str = PAPER_SCENARIO
+    base_dir: Path | None = None
+
+    def __post_init__(self):
+        run = self.config["run"]
+        steps = run["duration"] / run["dt"]
+        if steps + 1 > MAX_SAMPLES:
+            raise ExoIlcInputError(
+                f"{self.source}: run.duration / run.dt = {run['duration']} / {run['dt']} gives "
+                f"{steps + 1:.4g} samples per trial, more than {MAX_SAMPLES:,} (raise run.dt "
+                "or shorten run.duration)"
+            )
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise ExoIlcInputError(
+                f"{self.source}: run.duration = {run['duration']} is not a whole number of "
+                f"run.dt = {run['dt']}"
+            )
+        law = self.config["law"]
+        for key in ("M", "M1", "M2"):
+            try:
+                StepSchedule.from_table(law[key]["thresholds"], law[key]["values"])
+            except ExoIlcInputError as exc:
+                raise ExoIlcInputError(f"{self.source}: law.{key}: {exc}") from None
+        from exo_ilc.control.registry import check_params
+
+        check_params(law["type"], law["params"], N_JOINTS, f"{self.source}: law.params")
+        arm = self.config["arm"]
+        if arm["table"] == "de_leva" and arm["sex"] == "":
+            raise ExoIlcInputError(f"{self.source}: arm.sex: de Leva's table needs male/female")
+        if self.config["reference"]["type"] == "file" and not self.config["reference"]["file"]:
+            raise ExoIlcInputError(f"{self.source}: reference.file: needed by type = 'file'")
+
+    def overridden(self, override: dict, source: str) -> Scenario:
+        """A new scenario with ``override`` validated like a scenario file and applied.
+
+        Command-line options go through here, so that they obey the same ranges as the TOML
+        keys they stand for (``--iterations`` is ``run.iterations``, in [1, 100000]).
+
+        Parameters
+        ----------
+        override : dict
+            Nested keys, e.g. ``{"run": {"iterations": 10}}``.
+        source : str
+            What to name in an error, e.g. ``"--iterations"``.
+
+        Returns
+        -------
+        Scenario
+
+        Examples
+        --------
+        >>> load_scenario().overridden({"run": {"iterations": 7}}, "--iterations").iterations
+        7
+        >>> load_scenario().overridden({"run": {"iterations": 0}}, "--iterations")
+        Traceback (most recent call last):
+        ...
+        exo_ilc.errors.ExoIlcInputError: --iterations: run.iterations: 0 is outside [1, 100000]
+        """
+        checked = validate(override, SCHEMA, (), source)
+        return Scenario(merge(self.config, checked), self.source, self.base_dir)
+
+    def with_config(self, override: dict, source: str | None = None) -> Scenario:
+        """A new scenario with ``override`` (keys already checked) applied.
+
+        For overrides the program writes itself (a robustness scenario, a cohort patient):
+        the result is validated as a whole like every scenario.
+
+        Parameters
+        ----------
+        override : dict
+            Nested keys.
+        source : str, optional
+            The new scenario's source (default this one's).
+
+        Returns
+        -------
+        Scenario
+        """
+        return Scenario(merge(self.config, override), source or self.source, self.base_dir)
+
+    # ------------------------------------------------------------------ builders
+    def resolve(self, name: str) -> Path:
+        """A file named in the scenario, relative to the scenario file's folder.
+
+        Parameters
+        ----------
+        name : str
+            As written in the scenario (absolute, or relative to its file).
+
+        Returns
+        -------
+        Path
+        """
+        p = Path(name)
+        return p if p.is_absolute() or self.base_dir is None else self.base_dir / p
+
+    @property
+    def iterations(self) -> int:
+        """K."""
+        return int(self.config["run"]["iterations"])
+
+    @property
+    def tolerance(self) -> float:
+        """Tracking tolerance (rad)."""
+        return float(self.config["run"]["tolerance"])
+
+    def reference(self) -> Reference:
+        """q_d on the scenario's grid."""
+        cfg, run = self.config["reference"], self.config["run"]
+        if cfg["type"] == "quintic":
+            ref = Reference.quintic(cfg["q_final"], run["duration"], run["dt"], cfg["q_initial"])
+            return self._within_safety(ref, "reference")
+        path = self.resolve(cfg["file"])
+        where = f"reference.file {str(path)!r}"
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # numpy warns on an empty file: we say it
+                table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise ExoIlcInputError(f"{where}: cannot read it: {exc}") from None
+        if table.size == 0:
+            raise ExoIlcInputError(f"{where}: no data rows (expected columns t, q1..q{N_JOINTS})")
+        if table.shape[1] != N_JOINTS + 1:
+            raise ExoIlcInputError(
+                f"{where}: expected columns t, q1..q{N_JOINTS}, got {table.shape[1]} columns"
+            )
+        bad = np.argwhere(~np.isfinite(table))
+        if bad.size:
+            row, col = (int(i) for i in bad[0])
+            name = "t" if col == 0 else f"q{col}"
+            raise ExoIlcInputError(
+                f"{where}: data row {row + 1}, column {name} is {float(table[row, col])!r} "
+                "(every value must be finite)"
+            )
+        try:
+            ref = Reference.from_arrays(table[:, 0], table[:, 1:], name=path.stem)
+            if not math.isclose(ref.dt, run["dt"], rel_tol=1e-9):
+                ref = ref.resampled(run["dt"])
+        except ExoIlcInputError as exc:
+            raise ExoIlcInputError(f"{where}: {exc}") from None
+        return self._within_safety(ref, where)
+
+    def _within_safety(self, ref: Reference, where: str) -> Reference:
+        """Refuse a reference that leaves the ``[safety]`` bounds (no trial could complete)."""
+        safety = self.config["safety"]
+        for name, signal, bound in (
+            ("q", ref.q, safety["max_abs_q"]),
+            ("qd", ref.qd, safety["max_abs_qd"]),
+        ):
+            peak = float(np.abs(signal).max())
+            if peak > bound:
+                i, j = np.unravel_index(int(np.abs(signal).argmax()), signal.shape)
+                raise ExoIlcInputError(
+                    f"{where}: |{name}{j + 1}| reaches {peak:.4g} at t = {ref.t[i]:g} s, beyond "
+                    f"safety.max_abs_{name} = {bound:g}: no trial could complete"
+                )
+        return ref
+
+    def feedback(self) -> PDFeedback:
+        """Kp, Kv of eq. (20)."""
+        return PDFeedback(self.config["feedback"]["kp"], self.config["feedback"]["kv"])
+
+    @property
+    def law_name(self) -> str:
+        """The scenario's law (``[law] type``), a name of the law registry."""
+        return self.config["law"]["type"]
+
+    @property
+    def law_params(self) -> dict:
+        """The gains of the scenario's law (``[law.params]``)."""
+        return dict(self.config["law"]["params"])
+
+    @property
+    def seed(self) -> int:
+        """Seed of everything random in the scenario (``[run] seed``)."""
+        return int(self.config["run"]["seed"])
+
+    def paper_law(self) -> SgnPDD2:
+        """The paper's law with the scenario's schedules and options (``[law]``).
+
+        Whatever ``[law] type`` names: the registry builds the other laws
+        (:func:`exo_ilc.sim.setup.scenario_law`).
+        """
+        cfg = self.config["law"]
+        options = SgnPDD2Options(
+            **{name: cfg[name] for name in _OPTIONS}, sign_deadband=cfg["sign_deadband"]
+        )
+        sched = {
+            key: StepSchedule.from_table(cfg[key]["thresholds"], cfg[key]["values"])
+            for key in ("M", "M1", "M2")
+        }
+        return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=N_JOINTS, options=options)
+
+    law = paper_law  # the name callers not yet moved to paper_law() use
+
+    def disturbance(self) -> Disturbance:
+        """eta(t) of eq. (19)."""
+        cfg = self.config["disturbance"]
+        return Disturbance([cfg.get(f"joint{j + 1}", []) for j in range(N_JOINTS)])
+
+    def arm_parameters(self):
+        """The nominal arm's parameters (None when a URDF file is given)."""
+        from exo_ilc.arm import arm_from_anthropometry
+
+        cfg = self.config["arm"]
+        if cfg["urdf"]:
+            return None
+        return arm_from_anthropometry(
+            cfg["body_mass"], cfg["height"], sex=cfg["sex"] or None, table=cfg["table"]
+        )

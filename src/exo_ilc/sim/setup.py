@@ -1,0 +1,440 @@
+"""The one run assembly: a learning run set up from a scenario, a plant, a law and a seed.
+
+Every command and study sets its runs up here -- ``paper``, ``compare``, ``study``,
+``cohort``, the patient cases, sessions and the notebooks -- so that a run means the same
+thing wherever it is made:
+
+1. the arms (:func:`build_arms`): the nominal arm the controller knows and the patient's;
+2. the plant (:func:`build_plant`): linearized or nonlinear, with the scenario's disturbance,
+   saturation, effort limits, engine and safety bound;
+3. the trial-to-trial variations (:func:`learning_options`): measurement noise, random initial
+   offsets, a trial-varying disturbance, fatigue, a voluntary patient torque, seeded;
+4. the models of the arm a law may ask for (:func:`~exo_ilc.sim.providers.law_providers`);
+5. the law (:func:`scenario_law`): through the law registry with the scenario's gains and its
+   wrappers (forgetting, anti-windup), :func:`~exo_ilc.control.registry.make_law`;
+6. the loop (:meth:`RunSetup.run`, :func:`~exo_ilc.sim.learning.run_learning`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from exo_ilc.config.checks import check_number
+from exo_ilc.config.scenario import N_JOINTS, Scenario
+from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
+from exo_ilc.control.registry import REGISTRY, LawContext, LawWrappers, make_law
+from exo_ilc.dynamics.identification import zero_phase_derivatives
+from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.reference import Reference
+from exo_ilc.sim.human import patient_from_config
+from exo_ilc.sim.learning import LearningRun, StopReason, run_learning
+from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, Plant, StateBound
+from exo_ilc.sim.providers import law_providers
+
+__all__ = [
+    "ScenarioArms",
+    "build_arms",
+    "build_plant",
+    "learning_options",
+    "law_context",
+    "scenario_law",
+    "RunSetup",
+    "setup_run",
+]
+
+
+@dataclass(frozen=True)
+class ScenarioArms:
+    """The nominal arm the controller knows and the patient's arm (the nonlinear plant).
+
+    Attributes
+    ----------
+    nominal, patient : ArmModel
+        ``urdf_path`` is the URDF file of each when files were asked for (or when the
+        scenario names a URDF), else None (built in memory).
+    """
+
+    nominal: ArmModel
+    patient: ArmModel
+
+
+def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> ScenarioArms:
+    """The nominal arm and the patient's (derived from the mismatch factors).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workdir : path-like, optional
+        When given, the URDF files of the anthropometric arms are written there
+        (``nominal/`` and ``patient/``, e.g. for playback) and loaded back. When omitted
+        (the default) the arms are built in memory: no file is written or read, except the
+        scenario's own ``arm.urdf`` if it names one.
+
+    Returns
+    -------
+    ScenarioArms
+    """
+    cfg = scenario.config["nonlinear"]
+    params = scenario.arm_parameters()
+    mass, length = cfg["patient_mass_factor"], cfg["patient_length_factor"]
+    shift = cfg["patient_com_shift"]
+    same = np.all(np.asarray(mass) == 1.0) and np.all(np.asarray(length) == 1.0)
+    same = same and np.all(np.asarray(shift) == 0.0)
+    if params is None:
+        urdf = scenario.resolve(scenario.config["arm"]["urdf"])
+        nominal = ArmModel.load(urdf)
+        if nominal.nq != N_JOINTS:
+            raise ExoIlcInputError(f"arm.urdf {str(urdf)!r}: needs {N_JOINTS} joints")
+        for key, value, neutral in (
+            ("patient_length_factor", length, 1.0),
+            ("patient_com_shift", shift, 0.0),
+        ):
+            if np.any(np.asarray(value) != neutral):
+                raise ExoIlcInputError(
+                    f"nonlinear.{key}: only the anthropometric arm can be changed so; with "
+                    f"arm.urdf set it must be {neutral}"
+                )
+        if isinstance(mass, list):
+            raise ExoIlcInputError(
+                "nonlinear.patient_mass_factor: per-segment factors need the anthropometric "
+                "arm; with arm.urdf set give one number"
+            )
+        patient = nominal.with_scaled_masses(mass) if mass != 1.0 else nominal
+    else:
+        folder = None if workdir is None else Path(workdir)
+        nominal = ArmModel.from_parameters(params, folder and folder / "nominal")
+        if same:
+            patient = nominal
+        else:
+            patient = ArmModel.from_parameters(
+                params.scaled(mass_factor=mass, length_factor=length, com_shift=shift),
+                folder and folder / "patient",
+            )
+    return ScenarioArms(nominal=nominal, patient=patient)
+
+
+def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None) -> Plant:
+    """The plant called ``name`` ("linearized" or "nonlinear") of the scenario.
+
+    The nonlinear plant uses the engine of the scenario's ``nonlinear.engine``
+    ("compiled" or "pinocchio").
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : {"linearized", "nonlinear"}
+    arms : ScenarioArms, optional
+        Arms already built for the scenario (needed by the nonlinear plant).
+
+    Returns
+    -------
+    Plant
+    """
+    safety = scenario.config["safety"]
+    bound = StateBound(safety["max_abs_q"], safety["max_abs_qd"])
+    disturbance = scenario.disturbance()
+    if name == "linearized":
+        return LinearizedPlant(N_JOINTS, disturbance, bound)
+    if name == "nonlinear":
+        if arms is None:
+            raise ExoIlcInputError("the nonlinear plant needs the scenario's arms")
+        cfg = scenario.config["nonlinear"]
+        return NonlinearPlant(
+            arms.patient,
+            arms.nominal,
+            disturbance if cfg["with_disturbance"] else None,
+            saturate=cfg["saturate"],
+            bound=bound,
+            effort_limit=cfg["effort_limit"] or None,
+            engine=cfg["engine"],
+        )
+    raise ExoIlcInputError(f"unknown plant {name!r} (linearized, nonlinear)")
+
+
+def _noisy_measurement(
+    sigma: float, seed: int, window: float = 0.0
+) -> Callable[[int, TrialData], TrialData]:
+    def measure(k: int, data: TrialData) -> TrialData:
+        rng = np.random.default_rng([seed, k])
+        q = data.q + rng.normal(0.0, sigma, data.q.shape)
+        if window > 0:  # zero-phase Savitzky-Golay derivatives (what a careful encoder gives)
+            _, qd, qdd = zero_phase_derivatives(data.t, q, window)
+        else:
+            qd = np.gradient(q, data.t, axis=0)
+            qdd = np.gradient(qd, data.t, axis=0)
+        return replace(data, q=q, qd=qd, qdd=qdd)
+
+    return measure
+
+
+def learning_options(scenario: Scenario, reference: Reference, seed: int | None = None) -> dict:
+    """The trial-to-trial variations of a scenario as :func:`run_learning` keyword arguments.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    reference : Reference
+    seed : int, optional
+        Default the scenario's ``[run] seed``. Iteration k of a run draws from the stream
+        ``[seed, k, i]``, so a run never depends on what ran before it.
+
+    Returns
+    -------
+    dict
+        Some of ``measure``, ``offset_for``, ``eta_for``, ``initial_offset``, ``patient`` and
+        ``before_trial`` (a :class:`~exo_ilc.sim.torque_map.FatigueSchedule` when
+        ``[nonlinear] effort_fatigue`` > 0 with saturation).
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    cfg = scenario.config
+    out: dict = {"initial_offset": cfg["initial_state"]["q_offset"]}
+    sigma = cfg["measurement"]["q_noise_sigma"]
+    if sigma > 0:
+        out["measure"] = _noisy_measurement(sigma, seed, cfg["measurement"]["derivative_window"])
+    offset_sigma = cfg["initial_state"]["offset_sigma"]
+    if offset_sigma > 0:
+        fixed = np.asarray(cfg["initial_state"]["q_offset"], float)
+        out["offset_for"] = lambda k: (
+            fixed + np.random.default_rng([seed, k, 1]).normal(0.0, offset_sigma, reference.n)
+        )
+    fatigue = cfg["nonlinear"]["effort_fatigue"]
+    if fatigue > 0 and cfg["nonlinear"]["saturate"]:
+        from exo_ilc.sim.torque_map import FatigueSchedule
+
+        out["before_trial"] = FatigueSchedule(cfg["nonlinear"]["effort_limit"], fatigue)
+    variation = cfg["disturbance_variation"]
+    spread, sine = variation["scale_spread"], variation["sine_amplitude"]
+    if spread > 0 or sine > 0:
+        eta = scenario.disturbance()(reference.t)
+        shape = np.sin(2 * np.pi * reference.t / reference.duration)[:, None]
+
+        def eta_for(k):
+            xi = np.random.default_rng([seed, k, 2]).uniform(-1, 1, 2)
+            return (1 + spread * xi[0]) * eta + sine * xi[1] * shape
+
+        out["eta_for"] = eta_for
+    patient = patient_from_config(cfg)  # [patient]: voluntary torque (none by default)
+    if patient is not None:
+        out["patient"] = patient
+    return out
+
+
+def law_context(
+    scenario: Scenario,
+    providers: Mapping[str, Callable] | None = None,
+    reference: Reference | None = None,
+) -> LawContext:
+    """What the scenario's laws are built from: feedback, grid, the paper's law, providers.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    providers : mapping, optional
+        Models of the arm (see :class:`~exo_ilc.control.registry.LawContext`).
+    reference : Reference, optional
+        The run's reference (built from the scenario when omitted).
+
+    Returns
+    -------
+    LawContext
+    """
+    ref = scenario.reference() if reference is None else reference
+    return LawContext(
+        feedback=scenario.feedback(),
+        dt=ref.dt,
+        n_samples=len(ref.t),
+        paper_law=scenario.paper_law(),
+        providers=dict(providers or {}),
+    )
+
+
+def scenario_law(
+    scenario: Scenario,
+    name: str | None = None,
+    params: Mapping | None = None,
+    providers: Mapping[str, Callable] | None = None,
+    anti_windup: str | None = None,
+    reference: Reference | None = None,
+) -> tuple[LearningLaw, PDFeedback]:
+    """The scenario's law (``[law] type`` and ``[law.params]``) or the registered law ``name``.
+
+    Wrapped as the scenario asks (:class:`~exo_ilc.control.registry.LawWrappers`): with
+    ``[law] forgetting_rate`` > 0 in high-pass forgetting; with ``[nonlinear] saturate`` in
+    anti-windup, except the laws that keep within the limits by themselves.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : str, optional
+        A law of the registry; default the scenario's own.
+    params : mapping, optional
+        Its gains; default the scenario's ``[law.params]`` when ``name`` is the scenario's
+        law, else the law's defaults.
+    providers : mapping, optional
+        Models of the arm for the laws that need one.
+    anti_windup : {"project", "freeze", "off"}, optional
+        Override of the scenario's ``[nonlinear] anti_windup``.
+    reference : Reference, optional
+        The run's reference (built from the scenario when omitted).
+
+    Returns
+    -------
+    law : LearningLaw
+    feedback : PDFeedback
+    """
+    if name is None or name == scenario.law_name:
+        name = scenario.law_name
+        params = scenario.law_params if params is None else params
+    context = law_context(scenario, providers, reference)
+    wrappers = LawWrappers.from_config(scenario.config, anti_windup)
+    return make_law(name, context, params, wrappers)
+
+
+@dataclass
+class RunSetup:
+    """A learning run, set up and ready to run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    arms : ScenarioArms
+    plant : Plant
+        The plant the run drives (possibly wrapped, see :func:`setup_run`).
+    reference : Reference
+    law : LearningLaw or None
+        None when the plant cannot supply a model the law needs (:attr:`missing`).
+    feedback : PDFeedback or None
+    options : dict
+        :func:`learning_options`.
+    providers : dict
+        The models of the arm handed to the law.
+    law_name : str
+    missing : tuple of str
+        Providers the law needs that the plant has not.
+    """
+
+    scenario: Scenario
+    arms: ScenarioArms
+    plant: Plant
+    reference: Reference
+    law: LearningLaw | None
+    feedback: PDFeedback | None
+    options: dict
+    providers: dict
+    law_name: str
+    missing: tuple[str, ...] = field(default=())
+
+    def run(
+        self,
+        iterations: int | None = None,
+        keep=(),
+        progress: bool | str = False,
+    ) -> LearningRun:
+        """Run the learning loop (:func:`~exo_ilc.sim.learning.run_learning`).
+
+        Parameters
+        ----------
+        iterations : int, optional
+            Trials (default the scenario's ``run.iterations``).
+        keep : iterable of int
+            Iterations whose full signals are kept.
+        progress : bool or str
+            A progress bar (its label, when a string).
+
+        Returns
+        -------
+        LearningRun
+            A run that did not start (``stop`` is :attr:`StopReason.NOT_RUN`) when the law
+            needs a model the plant has not.
+        """
+        if self.missing:
+            run = LearningRun(plant=self.plant.name, law=self.law_name)
+            run.stop = StopReason.NOT_RUN
+            run.stopped = (
+                f"not run: the law needs {', '.join(self.missing)}, which the "
+                f"{self.plant.name} plant has not"
+            )
+            return run
+        n = self.scenario.iterations if iterations is None else int(iterations)
+        return run_learning(
+            self.plant,
+            self.law,
+            self.feedback,
+            self.reference,
+            n,
+            keep=keep,
+            progress=progress,
+            **self.options,
+        )
+
+
+def setup_run(
+    scenario: Scenario,
+    plant: str | None = None,
+    law: str | None = None,
+    params: Mapping | None = None,
+    seed: int | None = None,
+    anti_windup: str | None = None,
+    workdir: str | Path | None = None,
+    arms: ScenarioArms | None = None,
+    wrap_plant: Callable[[Plant], Plant] | None = None,
+) -> RunSetup:
+    """A learning run of ``scenario``: arms, plant, variations, providers and law.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    plant : {"linearized", "nonlinear"}, optional
+        Default the scenario's first ``run.plants``.
+    law : str, optional
+        A registered law; default the scenario's ``[law] type``.
+    params : mapping, optional
+        The law's gains (see :func:`scenario_law`).
+    seed : int, optional
+        Seed of the trial-to-trial variations; default the scenario's ``run.seed``.
+    anti_windup : {"project", "freeze", "off"}, optional
+        Override of ``[nonlinear] anti_windup``.
+    workdir : path-like, optional
+        Where the anthropometric arms' URDF files are written (in memory when omitted).
+    arms : ScenarioArms, optional
+        Arms already built (shared by the plants of one scenario).
+    wrap_plant : callable, optional
+        ``wrap_plant(plant) -> plant``: the plant the loop drives (e.g. one that records
+        what passes through it); the providers are built on the unwrapped plant.
+
+    Returns
+    -------
+    RunSetup
+    """
+    plant_name = scenario.config["run"]["plants"][0] if plant is None else plant
+    if seed is not None:  # the same rule as the scenario's run.seed
+        seed = check_number(seed, "seed", 0, 2**63 - 1, integer=True)
+    reference = scenario.reference()
+    arms = build_arms(scenario, workdir) if arms is None else arms
+    inner = build_plant(scenario, plant_name, arms)
+    options = learning_options(scenario, reference, seed)  # per run: some hold trial state
+    providers = law_providers(inner, reference, arms, options.get("before_trial"))
+    name = scenario.law_name if law is None else law
+    needs = REGISTRY[name].needs if name in REGISTRY else ()
+    missing = tuple(need for need in needs if need not in providers)
+    driven = inner if wrap_plant is None else wrap_plant(inner)
+    built, feedback = (None, None)
+    if not missing:
+        built, feedback = scenario_law(scenario, name, params, providers, anti_windup, reference)
+    return RunSetup(
+        scenario=scenario,
+        arms=arms,
+        plant=driven,
+        reference=reference,
+        law=built,
+        feedback=feedback,
+        options=options,
+        providers=providers,
+        law_name=name,
+        missing=missing,
+    )

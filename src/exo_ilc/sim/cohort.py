@@ -32,7 +32,6 @@ from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
 from exo_ilc.sim.patients import Population, VirtualPatient, draw_patients
-from exo_ilc.sim.plants import Plant
 from exo_ilc.sim.runner import RunOutcome, Task, TaskStore, run_tasks
 from exo_ilc.sim.setup import setup_run
 
@@ -126,37 +125,6 @@ class CohortSettings:
                 default=str,
             )
         )
-
-
-class _RecordingPlant(Plant):
-    """A plant that passes trials through and keeps the peak |torque| of all of them."""
-
-    def __init__(self, plant: Plant):
-        self.inner = plant
-        self.name = plant.name
-        self.n = plant.n
-        self.disturbance = plant.disturbance
-        self.bound = plant.bound
-        self.peak_torque = 0.0
-
-    def run_trial(self, u_ff, reference, feedback, x0=None, eta=None, **extra):
-        result = self.inner.run_trial(u_ff, reference, feedback, x0=x0, eta=eta, **extra)
-        if result.torque is not None:
-            self.peak_torque = max(self.peak_torque, float(np.abs(result.torque).max()))
-        return result
-
-    def use_controller(self, controller) -> None:
-        # adaptive computed torque (newton_ilc_adaptive_ct) replaces the wrapped loop's model
-        self.inner.use_controller(controller)
-
-    def __getattr__(self, name):
-        # what laws and patients read of a nonlinear plant (its arms, engine) is the inner one's
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
-
-    def describe(self) -> dict:
-        return self.inner.describe()
 
 
 def torque_mismatch(arms, reference) -> float:
@@ -258,10 +226,8 @@ def run_patient_law(patient: VirtualPatient, law: str, settings: CohortSettings)
     scenario = patient_scenario(settings, patient)
     tol = scenario.tolerance
     # In memory, on this worker; the law's own defaults unless the scenario names this law.
-    setup = setup_run(
-        scenario, "nonlinear", law=law, seed=patient.noise_seed, wrap_plant=_RecordingPlant
-    )
-    ref, arms, plant = setup.reference, setup.arms, setup.plant
+    setup = setup_run(scenario, "nonlinear", law=law, seed=patient.noise_seed)
+    ref, arms = setup.reference, setup.arms
     mismatch = torque_mismatch(arms, ref)
     gain = gain_mismatch(arms, ref)
     learn_start = time.perf_counter()
@@ -285,7 +251,7 @@ def run_patient_law(patient: VirtualPatient, law: str, settings: CohortSettings)
         "height": patient.height,
         **{f"iterations_to_tol_j{j + 1}": _never(f) for j, f in enumerate(first)},
         "final_max_abs_error": final,
-        "peak_abs_torque": plant.peak_torque if run.iterations else float("nan"),
+        "peak_abs_torque": float(run.peak_torque.max()) if run.iterations else float("nan"),
         "saturated_samples": int(run.saturated_samples.sum()),
         "iterations_to_tol_all": _never(first_all),
         "stopped": run.stopped or "",

@@ -119,6 +119,9 @@ class LearningRun:
         Why the run stopped early, if it did (a sentence for people).
     stop : StopReason or None
         The same as a value for programs.
+    peak_torque : (K, n) array
+        max |tau| over each trial, per joint (N m), when the plant reports its torque
+        (nonlinear plant), else empty.
     effort : dict of str to (K, n) arrays
         ``"robot"`` and ``"patient"``: int |tau| dt per iteration and joint (N m s), when the
         plant reports its torque (nonlinear plant; patient zeros without a patient), else
@@ -134,6 +137,7 @@ class LearningRun:
     stopped: str | None = None
     effort: dict = field(default_factory=dict)
     stop: StopReason | None = None
+    peak_torque: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def interrupted(self) -> bool:
@@ -311,6 +315,7 @@ def run_learning(
     }
     run.saturated_samples = np.array([h["saturated"] for h in history], dtype=int)
     if history and history[0]["effort"] is not None:
+        run.peak_torque = np.array([np.abs(h["torque"]).max(axis=0) for h in history])
         run.effort = {
             who: np.array([h["effort"][who] for h in history]).reshape(-1, n)
             for who in ("robot", "patient")

@@ -304,7 +304,7 @@ class RunSetup:
     scenario : Scenario
     arms : ScenarioArms
     plant : Plant
-        The plant the run drives (possibly wrapped, see :func:`setup_run`).
+        The plant the run drives.
     reference : Reference
     law : LearningLaw or None
         None when the plant cannot supply a model the law needs (:attr:`missing`).
@@ -382,7 +382,6 @@ def setup_run(
     anti_windup: str | None = None,
     workdir: str | Path | None = None,
     arms: ScenarioArms | None = None,
-    wrap_plant: Callable[[Plant], Plant] | None = None,
 ) -> RunSetup:
     """A learning run of ``scenario``: arms, plant, variations, providers and law.
 
@@ -403,9 +402,6 @@ def setup_run(
         Where the anthropometric arms' URDF files are written (in memory when omitted).
     arms : ScenarioArms, optional
         Arms already built (shared by the plants of one scenario).
-    wrap_plant : callable, optional
-        ``wrap_plant(plant) -> plant``: the plant the loop drives (e.g. one that records
-        what passes through it); the providers are built on the unwrapped plant.
 
     Returns
     -------
@@ -416,20 +412,19 @@ def setup_run(
         seed = check_number(seed, "seed", 0, 2**63 - 1, integer=True)
     reference = scenario.reference()
     arms = build_arms(scenario, workdir) if arms is None else arms
-    inner = build_plant(scenario, plant_name, arms)
+    built_plant = build_plant(scenario, plant_name, arms)
     options = learning_options(scenario, reference, seed)  # per run: some hold trial state
-    providers = law_providers(inner, reference, arms, options.get("before_trial"))
+    providers = law_providers(built_plant, reference, arms, options.get("before_trial"))
     name = scenario.law_name if law is None else law
     needs = REGISTRY[name].needs if name in REGISTRY else ()
     missing = tuple(need for need in needs if need not in providers)
-    driven = inner if wrap_plant is None else wrap_plant(inner)
     built, feedback = (None, None)
     if not missing:
         built, feedback = scenario_law(scenario, name, params, providers, anti_windup, reference)
     return RunSetup(
         scenario=scenario,
         arms=arms,
-        plant=driven,
+        plant=built_plant,
         reference=reference,
         law=built,
         feedback=feedback,

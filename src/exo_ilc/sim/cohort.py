@@ -7,18 +7,13 @@ an existing one); each result is stored in ``DIR/tasks/`` as it arrives, and ``c
 assembled from the stored results, in patient and law order -- so it is the same whatever ran
 where, and ``--resume`` computes only what is missing.
 
-``cohort.csv`` has one row per patient and law; its first columns are :data:`CSV_HEAD` (the
-``iterations_to_tol_j*`` columns, as in compare.csv, are the first trial whose max |e| on that
-joint is within the scenario's tolerance, or ``never``), followed by :data:`CSV_TAIL`.
+``cohort.csv`` has one row per patient and law (:mod:`exo_ilc.report.cohort_tables`).
 """
 
 from __future__ import annotations
 
 import copy
-import csv
-import io
 import json
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,10 +26,21 @@ from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
+from exo_ilc.report.cohort_tables import (
+    CSV_HEAD,
+    CSV_TAIL,
+    cohort_csv,
+    percentile_table,
+    read_cohort_csv,
+    trials_to_tolerance,
+)
+from exo_ilc.sim.mismatch import gain_mismatch, torque_mismatch
 from exo_ilc.sim.patients import Population, VirtualPatient, draw_patients
 from exo_ilc.sim.runner import RunOutcome, Task, TaskStore, run_tasks
 from exo_ilc.sim.setup import setup_run
 
+# cohort.csv's columns, writer, reader and tables (exo_ilc.report.cohort_tables) and the
+# mismatch measures (exo_ilc.sim.mismatch) are importable from here as well.
 __all__ = [
     "DEFAULT_LAWS",
     "CSV_HEAD",
@@ -54,38 +60,6 @@ __all__ = [
 
 #: The laws a cohort runs by default (the registry's ``cohort_default`` laws).
 DEFAULT_LAWS = DEFAULT_COHORT_LAWS
-
-#: The first columns of cohort.csv (a contract).
-CSV_HEAD = (
-    "patient",
-    "law",
-    "sex",
-    "body_mass",
-    "height",
-    "iterations_to_tol_j1",
-    "iterations_to_tol_j2",
-    "iterations_to_tol_j3",
-    "final_max_abs_error",
-    "peak_abs_torque",
-    "saturated_samples",
-)
-
-#: The columns after :data:`CSV_HEAD`: the first trial with every joint within the tolerance,
-#: why a run stopped early (empty if it did not), the mismatch of the nominal model (see
-#: :func:`torque_mismatch` and :func:`gain_mismatch`) and the patient's deviations.
-CSV_TAIL = (
-    "iterations_to_tol_all",
-    "stopped",
-    "torque_mismatch",
-    "gain_mismatch",
-    "mass_factor_upper_arm",
-    "mass_factor_forearm_hand",
-    "length_factor_upper_arm",
-    "length_factor_forearm_hand",
-    "com_shift_upper_arm",
-    "com_shift_forearm_hand",
-    "strength",
-)
 
 
 @dataclass(frozen=True)
@@ -125,69 +99,6 @@ class CohortSettings:
                 default=str,
             )
         )
-
-
-def torque_mismatch(arms, reference) -> float:
-    """How wrong the nominal model's torques are for this patient, along the reference.
-
-    Parameters
-    ----------
-    arms : ScenarioArms
-        Nominal and true (patient) arm.
-    reference : Reference
-
-    Returns
-    -------
-    float
-        ``||tau_nom - tau_true|| / ||tau_true||`` with ``tau = RNEA(q_d, qd_d, qdd_d)`` of each
-        model at every sample (Frobenius norms over samples and joints): the relative error
-        of the computed-torque inner loop of eq. (9) that learning has to make up for.
-    """
-    import pinocchio as pin
-
-    nom, true = arms.nominal.model, arms.patient.model
-    dn, dt = nom.createData(), true.createData()
-    diff = total = 0.0
-    for q, qd, qdd in zip(reference.q, reference.qd, reference.qdd, strict=True):
-        tn = pin.rnea(nom, dn, q, qd, qdd)
-        tt = pin.rnea(true, dt, q, qd, qdd)
-        diff += float(np.dot(tn - tt, tn - tt))
-        total += float(np.dot(tt, tt))
-    return math.sqrt(diff / total) if total > 0 else 0.0
-
-
-def gain_mismatch(arms, reference, stride: int = 10) -> float:
-    """How far the computed-torque loop is from the unit gain the learning laws assume.
-
-    With the robot's torque ``v = A_nom(q) u + n_nom(q, qd)`` (eq. 9) the patient's arm moves
-    with ``qdd = G(q) u + A_true(q)^-1 (n_nom - n_true)``, ``G = A_true^-1 A_nom``: the laws
-    are designed for ``qdd = u`` (eq. 18), i.e. ``G = I``.
-
-    Parameters
-    ----------
-    arms : ScenarioArms
-    reference : Reference
-    stride : int
-        Evaluate at every ``stride``-th sample of the reference (it is smooth).
-
-    Returns
-    -------
-    float
-        ``max_k ||G(q_d[k]) - I||_2`` over the evaluated samples.
-    """
-    import pinocchio as pin
-
-    nom, true = arms.nominal.model, arms.patient.model
-    dn, dt = nom.createData(), true.createData()
-    worst = 0.0
-    eye = np.eye(nom.nv)
-    for q in reference.q[::stride]:
-        a_nom = pin.crba(nom, dn, q)
-        a_true = pin.crba(true, dt, q)
-        a_nom = np.triu(a_nom) + np.triu(a_nom, 1).T  # symmetric whatever CRBA fills
-        a_true = np.triu(a_true) + np.triu(a_true, 1).T
-        worst = max(worst, float(np.linalg.norm(np.linalg.solve(a_true, a_nom) - eye, 2)))
-    return worst
 
 
 def patient_scenario(settings: CohortSettings, patient: VirtualPatient) -> Scenario:
@@ -298,98 +209,6 @@ def cohort_tasks(patients: Sequence[VirtualPatient], laws: Sequence[str], settin
         for p in patients
         for law in laws
     ]
-
-
-def _cell(value) -> str:
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def cohort_csv(rows: Sequence[dict]) -> str:
-    """cohort.csv text: the header :data:`CSV_HEAD` + :data:`CSV_TAIL`, one line per row.
-
-    Parameters
-    ----------
-    rows : sequence of dict
-        One dict per patient and law.
-    """
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    columns = CSV_HEAD + CSV_TAIL
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([_cell(row[c]) for c in columns])
-    return buf.getvalue()
-
-
-def read_cohort_csv(path) -> list[dict]:
-    """Rows of a cohort.csv, with numbers parsed (``never`` kept as None).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        A cohort.csv file.
-    """
-    rows = []
-    with open(path, newline="") as fh:
-        for raw in csv.DictReader(fh):
-            row: dict = dict(raw)
-            row["patient"] = int(row["patient"])
-            for key in ("body_mass", "height", "final_max_abs_error", "peak_abs_torque"):
-                row[key] = float(row[key])
-            row["saturated_samples"] = int(row["saturated_samples"])
-            for key in [k for k in row if k.startswith("iterations_to_tol")]:
-                row[key] = None if row[key] == "never" else int(row[key])
-            for key in CSV_TAIL[2:10]:  # the mismatches and the patient's deviations
-                if key in row:
-                    row[key] = float(row[key])
-            rows.append(row)
-    return rows
-
-
-def trials_to_tolerance(rows: Sequence[dict], law: str) -> np.ndarray:
-    """Trials until every joint is within tolerance, per patient of ``law`` (inf: never).
-
-    Parameters
-    ----------
-    rows : sequence of dict
-        Cohort rows.
-    law : str
-        Law name.
-    """
-    values = [r["iterations_to_tol_all"] for r in rows if r["law"] == law]
-    return np.array([np.inf if v in (None, "never") else float(v) for v in values])
-
-
-def percentile_table(rows: Sequence[dict], laws: Sequence[str], q=(50, 90, 95)) -> str:
-    """Markdown: trials to tolerance (all joints) at percentiles ``q`` of the patients, per law.
-
-    A percentile is the smallest number of trials within which that share of the patients
-    reached the tolerance (``never`` when fewer did within the run's K trials).
-
-    Parameters
-    ----------
-    rows : sequence of dict
-        Cohort rows (as :func:`read_cohort_csv` gives).
-    laws : sequence of str
-        Laws, one table row each.
-    q : sequence of float
-        Percentiles.
-    """
-    head = "| law | patients | reached | " + " | ".join(f"P{p}" for p in q) + " |"
-    lines = [head, "|" + "---|" * (3 + len(q))]
-    for law in laws:
-        v = trials_to_tolerance(rows, law)
-        if not v.size:
-            continue
-        cells = []
-        for p in q:
-            x = float(np.percentile(v, p, method="inverted_cdf"))
-            cells.append("never" if not math.isfinite(x) else str(int(x)))
-        reached = int(np.isfinite(v).sum())
-        lines.append(f"| {law} | {v.size} | {reached} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
 
 
 @dataclass

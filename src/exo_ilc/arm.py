@@ -25,6 +25,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.segment import (
+    Frustum,
+    Segment,
+    frustum_inertia,
+    frustum_segment,
+    scale_segments,
+    taper_for_com_fraction,
+)
 
 __all__ = [
     "Frustum",
@@ -33,161 +41,13 @@ __all__ = [
     "Segment",
     "JointLimits",
     "ArmParameters",
+    "JointSpec",
+    "LimbParameters",
+    "SEVEN_JOINTS",
     "ANTHROPOMETRY",
     "paper_arm",
     "arm_from_anthropometry",
 ]
-
-
-@dataclass(frozen=True)
-class Frustum:
-    """Mass properties of a solid truncated cone.
-
-    Attributes
-    ----------
-    mass : float
-        Mass in kg.
-    com : float
-        Distance of the mass centre from the face of radius ``r_proximal`` (m).
-    axial : float
-        Moment of inertia about the cone's axis (kg m^2).
-    transverse : float
-        Moment of inertia about a transverse axis through the mass centre (kg m^2).
-    """
-
-    mass: float
-    com: float
-    axial: float
-    transverse: float
-
-
-def frustum_inertia(height: float, r_proximal: float, r_distal: float, density: float) -> Frustum:
-    """Closed-form mass properties of a solid frustum.
-
-    Parameters
-    ----------
-    height : float
-        Length h of the frustum along its axis (m), > 0.
-    r_proximal, r_distal : float
-        Radii R1 (at z = 0) and R2 (at z = h), >= 0, not both zero.
-    density : float
-        Density rho (kg/m^3), > 0.
-
-    Returns
-    -------
-    Frustum
-        Mass, mass-centre position and central moments.
-
-    Notes
-    -----
-    With ``S2 = R1^2 + R1 R2 + R2^2`` and ``S4 = R1^4 + R1^3 R2 + ... + R2^4``:
-    ``m = rho pi h S2 / 3``, ``z_c = h (R1^2 + 2 R1 R2 + 3 R2^2) / (4 S2)``,
-    ``I_ax = 3 m S4 / (10 S2)`` and
-    ``I_tr = 3 m S4 / (20 S2) + 3 m h^2 (R1^4 + 4 R1^3 R2 + 10 R1^2 R2^2 + 4 R1 R2^3 + R2^4)
-    / (80 S2^2)``. R1 = R2 gives the cylinder, R2 = 0 the cone.
-
-    Examples
-    --------
-    >>> f = frustum_inertia(1.0, 0.1, 0.1, 1000.0)
-    >>> round(f.transverse / f.mass, 6) == round(0.1**2 / 4 + 1 / 12, 6)
-    True
-    """
-    for name, value in (("height", height), ("density", density)):
-        if not (math.isfinite(value) and value > 0):
-            raise ExoIlcInputError(f"frustum {name} must be a positive number, got {value!r}")
-    for name, value in (("r_proximal", r_proximal), ("r_distal", r_distal)):
-        if not (math.isfinite(value) and value >= 0):
-            raise ExoIlcInputError(f"frustum {name} must be >= 0, got {value!r}")
-    r1, r2, h = r_proximal, r_distal, height
-    s2 = r1**2 + r1 * r2 + r2**2
-    if s2 == 0:
-        raise ExoIlcInputError("frustum radii are both zero: the body has no volume")
-    s4 = r1**4 + r1**3 * r2 + r1**2 * r2**2 + r1 * r2**3 + r2**4
-    mass = density * math.pi * h * s2 / 3.0
-    com = h * (r1**2 + 2 * r1 * r2 + 3 * r2**2) / (4 * s2)
-    axial = 0.3 * mass * s4 / s2
-    k = r1**4 + 4 * r1**3 * r2 + 10 * r1**2 * r2**2 + 4 * r1 * r2**3 + r2**4
-    transverse = 0.15 * mass * s4 / s2 + 3 * mass * h**2 * k / (80 * s2**2)
-    return Frustum(mass=mass, com=com, axial=axial, transverse=transverse)
-
-
-def taper_for_com_fraction(fraction: float) -> float:
-    """Radius ratio R2/R1 of a frustum whose mass centre lies at ``fraction`` of its length.
-
-    Parameters
-    ----------
-    fraction : float
-        Mass-centre position from the proximal face as a fraction of the length; a frustum
-        can place it anywhere in (0.25, 0.75).
-
-    Returns
-    -------
-    float
-        The ratio r = R2/R1 (< 1 tapers towards the distal end).
-
-    Notes
-    -----
-    Solves ``(1 + 2 r + 3 r^2) = 4 f (1 + r + r^2)``, i.e.
-    ``(3 - 4 f) r^2 + (2 - 4 f) r + (1 - 4 f) = 0`` for its non-negative root.
-    """
-    if not 0.25 < fraction < 0.75:
-        raise ExoIlcInputError(
-            f"a frustum's mass centre lies strictly between 0.25 and 0.75 of its length, "
-            f"got {fraction!r}"
-        )
-    a, b, c = 3 - 4 * fraction, 2 - 4 * fraction, 1 - 4 * fraction
-    return (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
-
-
-@dataclass(frozen=True)
-class Segment:
-    """One real link of the arm, a solid frustum hanging along -z from its proximal joint.
-
-    Attributes
-    ----------
-    name : str
-        Link name in the URDF.
-    length : float
-        Frustum length (m): proximal joint to distal end.
-    r_proximal, r_distal : float
-        Radii of the frustum (m).
-    density : float
-        Density (kg/m^3).
-    joint_offset : float
-        Distance from the proximal joint to the next joint (m); 0 for the last segment.
-    com_offset : float
-        Extra distal displacement of the mass centre beyond the frustum's own (m; default 0).
-        Models a segment whose mass is distributed unlike a homogeneous frustum (e.g. a
-        virtual patient's deviation); the central inertia is kept.
-    """
-
-    name: str
-    length: float
-    r_proximal: float
-    r_distal: float
-    density: float
-    joint_offset: float = 0.0
-    com_offset: float = 0.0
-
-    @property
-    def com(self) -> float:
-        """Mass-centre distance from the proximal joint along the segment (m)."""
-        return self.frustum.com + self.com_offset
-
-    @property
-    def frustum(self) -> Frustum:
-        """Mass properties from :func:`frustum_inertia`."""
-        return frustum_inertia(self.length, self.r_proximal, self.r_distal, self.density)
-
-    @property
-    def mass(self) -> float:
-        """Segment mass (kg)."""
-        return self.frustum.mass
-
-    def inertia_tensor(self) -> np.ndarray:
-        """Central inertia tensor in the link frame (axis along z), kg m^2."""
-        f = self.frustum
-        return np.diag([f.transverse, f.transverse, f.axial])
 
 
 @dataclass(frozen=True)
@@ -227,6 +87,59 @@ DEFAULT_LIMITS = (
 )
 
 
+# The seven-joint arm (same frames; q = 0 hangs the arm with the forearm neutral: thumb
+# forward, palm facing the body). Ranges: AAOS normal values (Greene & Heckman, The Clinical
+# Measurement of Joint Motion, AAOS 1994): shoulder internal / external rotation 70 / 90 deg,
+# forearm pronation / supination 80 / 80 deg, wrist flexion / extension 80 / 70 deg, radial /
+# ulnar deviation 20 / 30 deg; the shoulder and elbow as in DEFAULT_LIMITS. Peak speeds: fast
+# voluntary movements, of order 10 rad/s (8 at the shoulder). Peak isometric torques of healthy
+# adults are of order 20-40 N m for shoulder rotation, 5-10 N m for forearm rotation and
+# 5-15 N m at the wrist (Holzbaur, Murray & Delp 2005, Ann. Biomed. Eng. 33:829, which
+# collects the strength data of every upper-limb degree of freedom; Delp, Grierson & Buchanan
+# 1996, J. Biomech. 29:1371, for the wrist); we use the lower end, for a 50 kg body.
+_AAOS7 = "AAOS normal range of motion (Greene & Heckman 1994); strength: Holzbaur et al. 2005"
+SEVEN_JOINTS: tuple[tuple[str, tuple[float, float, float], JointLimits], ...] = (
+    # (name = positive direction, axis at q = 0, limits)
+    ("shoulder_abduction", (-1.0, 0.0, 0.0), DEFAULT_LIMITS[0]),
+    ("shoulder_flexion", (0.0, -1.0, 0.0), DEFAULT_LIMITS[1]),
+    # about the upper arm's long axis (up): the flexed forearm swings towards the body
+    (
+        "shoulder_internal_rotation",
+        (0.0, 0.0, 1.0),
+        JointLimits(math.radians(-90), math.radians(70), 8.0, 20.0, _AAOS7),
+    ),
+    ("elbow_flexion", (0.0, -1.0, 0.0), DEFAULT_LIMITS[2]),
+    # about the forearm's long axis, at the elbow (the radius turns with the hand)
+    (
+        "forearm_pronation",
+        (0.0, 0.0, 1.0),
+        JointLimits(math.radians(-80), math.radians(80), 10.0, 5.0, _AAOS7),
+    ),
+    # at the wrist: the hand bends towards the palm (which faces the body at q = 0) ...
+    (
+        "wrist_flexion",
+        (1.0, 0.0, 0.0),
+        JointLimits(math.radians(-70), math.radians(80), 10.0, 6.0, _AAOS7),
+    ),
+    # ... and towards the thumb (forward at q = 0)
+    (
+        "wrist_radial_deviation",
+        (0.0, -1.0, 0.0),
+        JointLimits(math.radians(-30), math.radians(20), 10.0, 6.0, _AAOS7),
+    ),
+)
+#: Which link each of SEVEN_JOINTS moves: a segment, or a massless link (shared centre).
+_SEVEN_CHILDREN = (
+    "shoulder_fictive_1",
+    "shoulder_fictive_2",
+    "upper_arm",
+    "elbow_fictive",
+    "forearm",
+    "wrist_fictive",
+    "hand",
+)
+
+
 @dataclass(frozen=True)
 class AnthropometricTable:
     """Segment fractions of an anthropometric table.
@@ -244,6 +157,15 @@ class AnthropometricTable:
         the forearm length respectively.
     upper_arm_density, forearm_hand_density : float
         Segment densities (kg/m^3).
+    forearm_mass, hand_mass : float
+        Forearm and hand masses as fractions of body mass (the seven-joint arm's segments).
+    forearm_com : float
+        Forearm mass centre from the elbow, as a fraction of the forearm length.
+    hand_com : float
+        Hand mass centre from the wrist, as a fraction of the hand length (wrist to
+        fingertip, ``hand_length``).
+    forearm_density, hand_density : float
+        Segment densities (kg/m^3).
     """
 
     name: str
@@ -256,10 +178,19 @@ class AnthropometricTable:
     forearm_hand_com: float
     upper_arm_density: float = 1070.0
     forearm_hand_density: float = 1140.0
+    forearm_mass: float = 0.0
+    hand_mass: float = 0.0
+    forearm_com: float = 0.0
+    hand_com: float = 0.0
+    forearm_density: float = 1130.0
+    hand_density: float = 1160.0
 
 
-def _de_leva(sex: str, ua_m, fa_m, ha_m, ua_com, fa_com, ua_l, fa_l, ha_l) -> AnthropometricTable:
-    # Mass centre of forearm + hand from the elbow, as a fraction of forearm length.
+def _de_leva(
+    sex: str, ua_m, fa_m, ha_m, ua_com, fa_com, ha_com, ua_l, fa_l, ha_l, met3_l
+) -> AnthropometricTable:
+    # Mass centre of forearm + hand from the elbow, as a fraction of forearm length (the
+    # three-joint arm puts the hand's mass centre half-way along the hand).
     com_fh = (fa_m * fa_com * fa_l + ha_m * (fa_l + 0.5 * ha_l)) / (fa_m + ha_m) / fa_l
     return AnthropometricTable(
         name=f"de Leva (1996), {sex}",
@@ -270,29 +201,56 @@ def _de_leva(sex: str, ua_m, fa_m, ha_m, ua_com, fa_com, ua_l, fa_l, ha_l) -> An
         hand_length=ha_l,
         upper_arm_com=ua_com,
         forearm_hand_com=com_fh,
+        forearm_mass=fa_m,
+        hand_mass=ha_m,
+        forearm_com=fa_com,
+        # de Leva's hand mass centre is given along wrist -> third metacarpale (met3_l);
+        # the seven-joint arm's hand runs to the fingertip (ha_l).
+        hand_com=ha_com * met3_l / ha_l,
     )
 
 
-ANTHROPOMETRY: dict[str, AnthropometricTable] = {
-    # Winter, Biomechanics and Motor Control of Human Movement, table 4.1 (sex-neutral).
-    "winter": AnthropometricTable(
+def _winter() -> AnthropometricTable:
+    fa_m, ha_m, fa_com, fh_com, fa_l, ha_l = 0.016, 0.006, 0.430, 0.682, 0.146, 0.108
+    # Winter's hand row (mass centre 0.506 of wrist -> knuckle II) uses a shorter hand than
+    # the fingertip length 0.108 H; the hand's mass centre is placed so that forearm and hand
+    # together have the table's forearm + hand mass centre (0.682 of the forearm length),
+    # i.e. 0.0517 H from the wrist, 0.479 of the hand length.
+    hand_com = ((fa_m + ha_m) * fh_com * fa_l - fa_m * fa_com * fa_l - ha_m * fa_l) / (ha_m * ha_l)
+    return AnthropometricTable(
         name="Winter (2009)",
         upper_arm_mass=0.028,
         forearm_hand_mass=0.022,
         upper_arm_length=0.186,
-        forearm_length=0.146,
-        hand_length=0.108,
+        forearm_length=fa_l,
+        hand_length=ha_l,
         upper_arm_com=0.436,
-        forearm_hand_com=0.682,
-    ),
+        forearm_hand_com=fh_com,
+        forearm_mass=fa_m,
+        hand_mass=ha_m,
+        forearm_com=fa_com,
+        hand_com=hand_com,
+    )
+
+
+ANTHROPOMETRY: dict[str, AnthropometricTable] = {
+    # Winter, Biomechanics and Motor Control of Human Movement, table 4.1 (sex-neutral):
+    # masses 0.028 / 0.016 / 0.006 (upper arm / forearm / hand), forearm + hand 0.022;
+    # mass centres 0.436 / 0.430 from the proximal joint, forearm + hand 0.682 of the forearm
+    # length; densities (Dempster) 1.07 / 1.13 / 1.16 g/cm^3; lengths (figure 4.1) 0.186 /
+    # 0.146 / 0.108 H.
+    "winter": _winter(),
     # de Leva (1996), adjustments of Zatsiorsky-Seluyanov; lengths as fractions of
     # stature from de Leva's segment lengths (male 1741 mm, female 1735 mm): upper arm
     # 281.7 / 275.1 mm, forearm 268.9 / 264.3 mm, hand 86.2 / 78.0 mm (to the third
     # metacarpale; we extend the hand to the fingertip with Winter's 0.108 H where the
-    # frustum needs a length, see arm_from_anthropometry).
-    "de_leva_male": _de_leva("male", 0.0271, 0.0162, 0.0061, 0.5772, 0.4574, 0.1618, 0.1545, 0.108),
+    # frustum needs a length, see arm_from_anthropometry). Hand mass centre 79.00 / 74.74 %
+    # of wrist -> third metacarpale.
+    "de_leva_male": _de_leva(
+        "male", 0.0271, 0.0162, 0.0061, 0.5772, 0.4574, 0.7900, 0.1618, 0.1545, 0.108, 86.2 / 1741
+    ),
     "de_leva_female": _de_leva(
-        "female", 0.0255, 0.0138, 0.0056, 0.5754, 0.4559, 0.1586, 0.1523, 0.108
+        "female", 0.0255, 0.0138, 0.0056, 0.5754, 0.4559, 0.7474, 0.1586, 0.1523, 0.108, 78.0 / 1735
     ),
 }
 
@@ -365,58 +323,135 @@ class ArmParameters:
         -------
         ArmParameters
         """
-
-        def pair(x, name):
-            v = np.broadcast_to(np.asarray(x, dtype=float), (2,))
-            if not np.all(np.isfinite(v)):
-                raise ExoIlcInputError(f"{name} must be finite, got {x!r}")
-            return v
-
-        mass, length, shift = (
-            pair(mass_factor, "mass_factor"),
-            pair(length_factor, "length_factor"),
-            pair(com_shift, "com_shift"),
+        (upper, fore), note = scale_segments(
+            (self.upper_arm, self.forearm_hand), mass_factor, length_factor, com_shift
         )
-        if not (np.all(mass > 0) and np.all(length > 0)):
-            raise ExoIlcInputError("mass_factor and length_factor must be positive")
+        return replace(self, upper_arm=upper, forearm_hand=fore, source=f"{self.source}; {note}")
 
-        def scale(seg: Segment, i: int) -> Segment:
-            out = replace(
-                seg,
-                length=seg.length * length[i],
-                joint_offset=seg.joint_offset * length[i],
-                density=seg.density * mass[i] / length[i],
-                com_offset=seg.com_offset * length[i],
-            )
-            out = replace(out, com_offset=out.com_offset + shift[i] * out.length)
-            if not 0.0 < out.com < out.length:
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One revolute joint of a generated arm and the link it moves.
+
+    Attributes
+    ----------
+    name : str
+        Joint name in the URDF (it says the positive direction, e.g. ``elbow_flexion``).
+    axis : (3,) tuple of float
+        Unit joint axis; every frame is parallel to the inertial one at q = 0.
+    limits : JointLimits
+        Range, speed and strength of the joint.
+    child : Segment or str
+        The real link (a frustum) the joint carries, or the name of a massless link (the
+        next joint shares its centre, as the shoulder's three axes do).
+    """
+
+    name: str
+    axis: tuple[float, float, float]
+    limits: JointLimits
+    child: Segment | str
+
+
+@dataclass(frozen=True)
+class LimbParameters:
+    """An arm of any number of revolute joints on frustum segments (e.g. the 7-joint arm).
+
+    Attributes
+    ----------
+    joints : tuple of JointSpec
+        The joints from the shoulder out. A joint whose parent link is a segment sits at
+        that segment's ``joint_offset`` below the parent joint; one whose parent is massless
+        shares the parent joint's centre. The last link is a segment; the URDF's fixed
+        ``fingertip`` frame is at its distal end.
+    name : str
+        Robot name in the URDF.
+    source : str
+        How the numbers were obtained.
+    gravity : tuple of float
+        Gravity vector in the inertial frame (m/s^2).
+    """
+
+    joints: tuple[JointSpec, ...]
+    name: str = "exo_arm7"
+    source: str = ""
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+
+    def __post_init__(self):
+        if not self.joints or not isinstance(self.joints[-1].child, Segment):
+            raise ExoIlcInputError(f"arm {self.name!r}: the last joint must carry a segment")
+        names = [j.name for j in self.joints]
+        if len(set(names)) != len(names):
+            raise ExoIlcInputError(f"arm {self.name!r}: joint names repeat: {names}")
+        for j in self.joints:
+            lim = j.limits
+            if not (lim.lower < lim.upper and lim.velocity > 0 and lim.effort > 0):
+                raise ExoIlcInputError(f"joint {j.name!r}: limits {lim} are not a valid range")
+            if not math.isclose(float(np.linalg.norm(j.axis)), 1.0, abs_tol=1e-12):
+                raise ExoIlcInputError(f"joint {j.name!r}: axis {j.axis} is not a unit vector")
+        for seg in self.segments:
+            _ = seg.frustum  # validates the geometry
+            if not 0 <= seg.joint_offset <= seg.length:
                 raise ExoIlcInputError(
-                    f"segment {seg.name!r}: com_shift {shift[i]:g} moves the mass centre off "
-                    f"the segment ({out.com:.4f} m of {out.length:.4f} m)"
+                    f"segment {seg.name!r}: joint_offset {seg.joint_offset} must lie in "
+                    f"[0, length={seg.length}]"
                 )
-            return out
 
-        def fmt(v):
-            return f"{v[0]:g}" if v[0] == v[1] else f"({v[0]:g}, {v[1]:g})"
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names, in the order of q."""
+        return tuple(j.name for j in self.joints)
 
-        note = f"scaled: mass x{fmt(mass)}, length x{fmt(length)}"
-        if np.any(shift != 0):
-            note += f", mass centre +{fmt(shift)} of the length"
-        return replace(
-            self,
-            upper_arm=scale(self.upper_arm, 0),
-            forearm_hand=scale(self.forearm_hand, 1),
-            source=f"{self.source}; {note}",
+    @property
+    def limits(self) -> tuple[JointLimits, ...]:
+        """Joint limits, in the order of q."""
+        return tuple(j.limits for j in self.joints)
+
+    @property
+    def segments(self) -> tuple[Segment, ...]:
+        """The real links, from the shoulder out."""
+        return tuple(j.child for j in self.joints if isinstance(j.child, Segment))
+
+    @property
+    def masses(self) -> tuple[float, ...]:
+        """Mass (kg) of the link each joint carries, 0 for a massless one."""
+        return tuple(j.child.mass if isinstance(j.child, Segment) else 0.0 for j in self.joints)
+
+    def joint_offsets(self) -> tuple[float, ...]:
+        """Distance (m, along the parent segment) from each joint's parent joint to it.
+
+        Returns
+        -------
+        tuple of float
+            0 for the first joint and for a joint whose parent link is massless.
+        """
+        parents = (None,) + tuple(j.child for j in self.joints[:-1])
+        return tuple(p.joint_offset if isinstance(p, Segment) else 0.0 for p in parents)
+
+    def scaled(self, mass_factor=1.0, length_factor=1.0, com_shift=0.0) -> LimbParameters:
+        """A copy with segment masses, lengths and mass centres changed (patient mismatch).
+
+        Parameters
+        ----------
+        mass_factor : float or sequence
+            Factor on the segment masses (the density is scaled), one for every segment or
+            one per segment (:attr:`segments` order: upper arm, forearm, hand).
+        length_factor : float or sequence
+            Factor on the segment lengths (the radii are kept), likewise.
+        com_shift : float or sequence
+            Distal displacement of each mass centre as a fraction of the (scaled) segment
+            length; the mass centre must stay on the segment.
+
+        Returns
+        -------
+        LimbParameters
+        """
+        new, note = scale_segments(self.segments, mass_factor, length_factor, com_shift)
+        by_name = {seg.name: seg for seg in new}
+        joints = tuple(
+            replace(j, child=by_name[j.child.name]) if isinstance(j.child, Segment) else j
+            for j in self.joints
         )
-
-
-def _segment(
-    name: str, length: float, mass: float, com_fraction: float, density: float, offset: float
-) -> Segment:
-    ratio = taper_for_com_fraction(com_fraction)
-    # m = rho pi h R1^2 (1 + r + r^2) / 3  ->  R1
-    r1 = math.sqrt(3 * mass / (density * math.pi * length * (1 + ratio + ratio**2)))
-    return Segment(name, length, r1, r1 * ratio, density, offset)
+        return replace(self, joints=joints, source=f"{self.source}; {note}")
 
 
 def arm_from_anthropometry(
@@ -424,7 +459,8 @@ def arm_from_anthropometry(
     height: float = 1.60,
     sex: str | None = None,
     table: str = "winter",
-) -> ArmParameters:
+    joints: int = 3,
+) -> ArmParameters | LimbParameters:
     """Arm of a specific person from body mass, height and an anthropometric table.
 
     Parameters
@@ -437,17 +473,30 @@ def arm_from_anthropometry(
         Needed for de Leva's table; ignored by Winter's.
     table : {"winter", "de_leva"}
         Which table supplies the segment fractions.
+    joints : {3, 7}
+        3: the paper's arm (:class:`ArmParameters`). 7: shoulder abduction, flexion and
+        internal rotation, elbow flexion, forearm pronation, wrist flexion and radial
+        deviation (:data:`SEVEN_JOINTS`) on three segments, upper arm, forearm and hand
+        (:class:`LimbParameters`, robot name ``exo_arm7``).
 
     Returns
     -------
-    ArmParameters
+    ArmParameters or LimbParameters
 
     Notes
     -----
-    Body 3 (forearm + hand) is one frustum from the elbow to the fingertip (forearm + hand
-    length); its taper puts the mass centre where the table puts that of forearm + hand.
-    Radii follow from the mass, the length, the taper and the table's density, so the moments
-    of inertia are those of the frustum, not the table's radii of gyration.
+    Body 3 (forearm + hand) of the three-joint arm is one frustum from the elbow to the
+    fingertip (forearm + hand length); its taper puts the mass centre where the table puts
+    that of forearm + hand. The seven-joint arm has a forearm (elbow to wrist) and a hand
+    (wrist to fingertip) frustum, each placed by the table's own row; with Winter's table the
+    two together have the three-joint arm's mass and mass centre. Radii follow from the mass,
+    the length, the taper and the table's density, so the moments of inertia are those of the
+    frustum, not the table's radii of gyration.
+
+    The shoulder's three axes meet at one point (a massless pair of links between them). At
+    shoulder flexion +-90 deg the internal-rotation axis lies along the abduction axis: the
+    mass matrix of the seven-joint arm is singular there (gimbal lock of any three-axis
+    shoulder), and ill-conditioned near it.
 
     Examples
     --------
@@ -469,11 +518,17 @@ def arm_from_anthropometry(
         raise ExoIlcInputError(f"unknown anthropometric table {table!r} (winter, de_leva)")
     if sex not in (None, "male", "female"):
         raise ExoIlcInputError(f"sex must be 'male' or 'female', got {sex!r}")
+    if joints not in (3, 7):
+        raise ExoIlcInputError(f"joints must be 3 or 7, got {joints!r}")
     t = ANTHROPOMETRY[key]
+    sex_text = f", {sex}" if sex else ""
+    source = f"{t.name}: body mass {body_mass:g} kg, height {height:g} m{sex_text}"
+    if joints == 7:
+        return _seven_joint_arm(t, body_mass, height, source)
     ua_len = t.upper_arm_length * height
     fa_len = t.forearm_length * height
     fh_len = fa_len + t.hand_length * height
-    upper = _segment(
+    upper = frustum_segment(
         "upper_arm",
         ua_len,
         t.upper_arm_mass * body_mass,
@@ -481,7 +536,7 @@ def arm_from_anthropometry(
         t.upper_arm_density,
         ua_len,
     )
-    fore = _segment(
+    fore = frustum_segment(
         "forearm_hand",
         fh_len,
         t.forearm_hand_mass * body_mass,
@@ -489,12 +544,39 @@ def arm_from_anthropometry(
         t.forearm_hand_density,
         0.0,
     )
-    sex_text = f", {sex}" if sex else ""
-    return ArmParameters(
-        upper_arm=upper,
-        forearm_hand=fore,
-        source=f"{t.name}: body mass {body_mass:g} kg, height {height:g} m{sex_text}",
+    return ArmParameters(upper_arm=upper, forearm_hand=fore, source=source)
+
+
+def _seven_joint_arm(t, body_mass: float, height: float, source: str) -> LimbParameters:
+    ua_len, fa_len, ha_len = (
+        x * height for x in (t.upper_arm_length, t.forearm_length, t.hand_length)
     )
+    segments = {
+        "upper_arm": frustum_segment(
+            "upper_arm",
+            ua_len,
+            t.upper_arm_mass * body_mass,
+            t.upper_arm_com,
+            t.upper_arm_density,
+            ua_len,
+        ),
+        "forearm": frustum_segment(
+            "forearm",
+            fa_len,
+            t.forearm_mass * body_mass,
+            t.forearm_com,
+            t.forearm_density,
+            fa_len,
+        ),
+        "hand": frustum_segment(
+            "hand", ha_len, t.hand_mass * body_mass, t.hand_com, t.hand_density, 0.0
+        ),
+    }
+    joints = tuple(
+        JointSpec(name, axis, limits, segments.get(child, child))
+        for (name, axis, limits), child in zip(SEVEN_JOINTS, _SEVEN_CHILDREN, strict=True)
+    )
+    return LimbParameters(joints=joints, name="exo_arm7", source=source)
 
 
 def paper_arm() -> ArmParameters:

@@ -104,3 +104,66 @@ def test_bad_frustum_input():
         frustum_inertia(1, 0.0, 0.0, 1000)
     with pytest.raises(ExoIlcInputError, match="0.25 and 0.75"):
         taper_for_com_fraction(0.8)
+
+
+def test_seven_joint_arm_has_winter_segments_and_the_paper_forearm_hand():
+    arm = arm_from_anthropometry(50.0, 1.60, joints=7)
+    upper, fore, hand = arm.segments
+    assert [s.name for s in arm.segments] == ["upper_arm", "forearm", "hand"]
+    assert [s.mass for s in arm.segments] == pytest.approx([0.028 * 50, 0.016 * 50, 0.006 * 50])
+    assert [s.length for s in arm.segments] == pytest.approx(
+        [0.186 * 1.6, 0.146 * 1.6, 0.108 * 1.6]
+    )
+    assert fore.com == pytest.approx(0.430 * fore.length)
+    # Together, forearm and hand are the paper's body 3: same mass, same mass centre.
+    paper = paper_arm().forearm_hand
+    assert fore.mass + hand.mass == pytest.approx(paper.mass, rel=1e-14)
+    com = (fore.mass * fore.com + hand.mass * (fore.length + hand.com)) / (fore.mass + hand.mass)
+    assert com == pytest.approx(paper.com, rel=1e-12)
+    assert arm.joint_offsets() == pytest.approx([0, 0, 0, upper.length, 0, fore.length, 0])
+    assert arm.masses == pytest.approx([0, 0, upper.mass, 0, fore.mass, 0, hand.mass])
+
+
+def test_seven_joint_de_leva_hand_mass_centre():
+    arm = arm_from_anthropometry(80.0, 1.80, sex="male", table="de_leva", joints=7)
+    hand = arm.segments[2]
+    assert hand.mass == pytest.approx(0.0061 * 80)
+    # de Leva: 79.00 % of wrist -> third metacarpale (86.2 mm of a 1741 mm stature).
+    assert hand.com == pytest.approx(0.79 * 86.2 / 1741 * 1.80)
+
+
+def test_seven_joint_ranges_and_strength():
+    arm = arm_from_anthropometry(joints=7)
+    deg = {
+        n: (round(math.degrees(lim.lower)), round(math.degrees(lim.upper)))
+        for n, lim in zip(arm.joint_names, arm.limits, strict=True)
+    }
+    assert deg == {
+        "shoulder_abduction": (-45, 180),
+        "shoulder_flexion": (-60, 180),
+        "shoulder_internal_rotation": (-90, 70),
+        "elbow_flexion": (-5, 150),
+        "forearm_pronation": (-80, 80),
+        "wrist_flexion": (-70, 80),
+        "wrist_radial_deviation": (-30, 20),
+    }
+    assert [lim.effort for lim in arm.limits] == [40, 40, 20, 30, 5, 6, 6]
+    assert all(lim.source for lim in arm.limits)
+
+
+def test_seven_joint_arm_scales_per_segment():
+    arm = arm_from_anthropometry(joints=7)
+    patient = arm.scaled(mass_factor=(1.2, 1.0, 0.5), length_factor=(1.0, 0.9, 1.0))
+    assert [s.mass for s in patient.segments] == pytest.approx(
+        [1.2 * arm.segments[0].mass, arm.segments[1].mass, 0.5 * arm.segments[2].mass]
+    )
+    assert patient.joint_offsets()[5] == pytest.approx(0.9 * arm.joint_offsets()[5])
+    assert patient.source.endswith("scaled: mass x(1.2, 1, 0.5), length x(1, 0.9, 1)")
+    with pytest.raises(ExoIlcInputError, match="mass_factor must be one number or 3"):
+        arm.scaled(mass_factor=(1.0, 1.0))
+
+
+@pytest.mark.parametrize("joints", [4, 0, "7"])
+def test_only_three_or_seven_joints(joints):
+    with pytest.raises(ExoIlcInputError, match="joints must be 3 or 7"):
+        arm_from_anthropometry(joints=joints)

@@ -1,18 +1,21 @@
-"""URDF writing and physically validated loading."""
+"""URDF writing, physically validated loading, Pinocchio models of any serial-chain URDF."""
 
 import re
+import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import yourdfpy
 
-from exo_ilc.arm import paper_arm
+from exo_ilc.arm import arm_from_anthropometry, paper_arm
 from exo_ilc.dynamics.rigid_body import ArmModel
-from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.urdf import load_urdf, write_arm_urdf
+from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
+from exo_ilc.urdf import MissingMeshWarning, build_models, default_urdf, load_urdf, write_arm_urdf
 
-from .conftest import ARM_URDF
+from .conftest import ARM_URDF, erd_robots
 
 
 def test_regenerating_defaults_reproduces_committed_files(tmp_path):
@@ -208,3 +211,228 @@ def test_unsupported_joint_is_named_by_its_type(tmp_path, kind, nq):
     assert f"joint 'shoulder_abduction' is {kind} (nq = {nq}" in message
     other = ({"floating", "continuous"} - {kind}).pop()
     assert other not in message
+
+
+def test_regenerating_the_seven_joint_arm_reproduces_committed_files(tmp_path):
+
+    committed = default_urdf(joints=7)
+    assert committed == ARM_URDF.with_name("exo_arm7.urdf")
+    out = write_arm_urdf(arm_from_anthropometry(joints=7), tmp_path / "exo_arm7.urdf")
+    assert out.read_bytes() == committed.read_bytes()
+    for mesh in ("upper_arm.obj", "forearm.obj", "hand.obj"):
+        assert (tmp_path / "meshes" / mesh).read_bytes() == (
+            committed.parent / "meshes" / mesh
+        ).read_bytes()
+
+
+def test_seven_joint_urdf_inertials_match_parameters():
+
+    arm = arm_from_anthropometry(joints=7)
+    links = {link.name: link for link in load_urdf(default_urdf(joints=7)).robot.links}
+    for seg in arm.segments:
+        inertial = links[seg.name].inertial
+        assert inertial.mass == pytest.approx(seg.mass, rel=1e-15)
+        assert np.allclose(inertial.inertia, seg.inertia_tensor(), rtol=1e-15)
+        assert inertial.origin[2, 3] == pytest.approx(-seg.com)
+    massless = [j.child for j in arm.joints if isinstance(j.child, str)]
+    assert massless and all(links[name].inertial is None for name in massless)
+
+
+PANDA = erd_robots() / "panda_description/urdf/panda.urdf"
+# (URDF, tip link or None, joint names from the URDF)
+SERIAL = {
+    "ur5": (
+        erd_robots() / "ur_description/urdf/ur5_robot.urdf",
+        None,
+        ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
+        + ("wrist_1_joint", "wrist_2_joint", "wrist_3_joint"),
+    ),
+    "panda": (PANDA, "panda_hand", tuple(f"panda_joint{i}" for i in range(1, 8))),
+    "z1": (
+        erd_robots() / "z1_description/urdf/z1.urdf",
+        None,
+        tuple(f"joint{i}" for i in range(1, 7)) + ("jointGripper",),
+    ),
+}
+
+
+def _same_dynamics(a: pin.Model, b: pin.Model, seed: int = 0) -> None:
+    """RNEA of both models agrees on random states (and so every rigid-body quantity)."""
+    da, db = a.createData(), b.createData()
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        q, v, acc = rng.uniform(-1, 1, (3, a.nq))
+        np.testing.assert_allclose(
+            pin.rnea(a, da, q, v, acc), pin.rnea(b, db, q, v, acc), atol=1e-12
+        )
+
+
+@pytest.mark.parametrize("name", SERIAL)
+def test_example_robot_loads_from_its_own_file_with_its_meshes(name):
+    path, tip, joints = SERIAL[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MissingMeshWarning)
+        built = build_models(path, tip=tip)
+    assert built.joint_names == joints
+    assert built.missing_meshes == ()
+    assert built.collision_model.ngeoms > 0 and built.visual_model.ngeoms > 0
+    for geom in built.visual_model.geometryObjects:
+        assert geom.meshPath.startswith("/"), geom.meshPath  # resolved to a file
+    if tip is None:
+        _same_dynamics(built.model, pin.buildModelFromUrdf(str(path)))
+
+
+def test_branching_tree_is_refused_naming_the_link():
+    with pytest.raises(UnsupportedChainError) as info:
+        build_models(PANDA)
+    message = str(info.value)
+    assert "branches at link 'panda_hand'" in message and "\n" not in message
+
+
+def test_tip_welds_the_joints_off_the_chain_keeping_their_mass():
+    full = pin.buildModelFromUrdf(str(PANDA))
+    arm = build_models(PANDA, tip="panda_hand", geometry=False)
+    assert arm.welded == ("panda_finger_joint1", "panda_finger_joint2")
+    assert sum(i.mass for i in arm.model.inertias) == pytest.approx(
+        sum(i.mass for i in full.inertias), rel=1e-14
+    )
+
+
+def test_unknown_tip_is_one_line():
+    with pytest.raises(ExoIlcInputError, match="tip link 'nope' does not exist"):
+        build_models(PANDA, tip="nope")
+
+
+def test_missing_meshes_leave_the_dynamics_loadable(tmp_path):
+    bare = tmp_path / "exo_arm.urdf"
+    shutil.copy(ARM_URDF, bare)  # without its meshes folder
+    with pytest.warns(
+        MissingMeshWarning, match="upper_arm visual: meshes/upper_arm.obj and 1 more"
+    ):
+        built = build_models(bare)
+    assert built.visual_model.ngeoms == 0
+    assert built.missing_meshes == (
+        "upper_arm visual: meshes/upper_arm.obj",
+        "forearm_hand visual: meshes/forearm_hand.obj",
+    )
+    _same_dynamics(built.model, build_models(ARM_URDF).model)
+
+
+def test_one_missing_mesh_leaves_the_rest_of_the_geometry(tmp_path):
+    path = SERIAL["ur5"][0]
+    text = path.read_text().replace("visual/base.dae", "visual/no_such_base.dae")
+    copy = tmp_path / "ur5.urdf"
+    copy.write_text(text)
+    with pytest.warns(MissingMeshWarning):
+        built = build_models(copy)
+    assert len(built.missing_meshes) == 1 and "no_such_base.dae" in built.missing_meshes[0]
+    assert built.visual_model.ngeoms == build_models(path).visual_model.ngeoms - 1
+
+
+def test_without_geometry_no_mesh_is_looked_up(tmp_path):
+    bare = tmp_path / "exo_arm.urdf"
+    shutil.copy(ARM_URDF, bare)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        built = build_models(bare, geometry=False)
+    assert built.visual_model.ngeoms == 0 and built.missing_meshes == ()
+
+
+def test_shipped_arms_load_with_their_meshes():
+    three, seven = build_models(default_urdf(3)), build_models(default_urdf(7))
+    assert three.joint_names == ("shoulder_abduction", "shoulder_flexion", "elbow_flexion")
+    assert seven.joint_names == (
+        "shoulder_abduction",
+        "shoulder_flexion",
+        "shoulder_internal_rotation",
+        "elbow_flexion",
+        "forearm_pronation",
+        "wrist_flexion",
+        "wrist_radial_deviation",
+    )
+    assert three.visual_model.ngeoms == 2 and seven.visual_model.ngeoms == 3
+
+
+_SEVEN = pin.buildModelFromUrdf(str(default_urdf(7)))
+
+
+def _in_range_states(model: pin.Model, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, (n, model.nq))
+
+
+def test_seven_joint_mass_matrix_is_symmetric_positive_definite_in_range():
+    """Column by column from RNEA (gravity off, no velocity), against CRBA's upper triangle."""
+    model = pin.Model(_SEVEN)
+    model.gravity = pin.Motion.Zero()
+    data = model.createData()
+    for q in _in_range_states(model, 200, seed=1):
+        mass = np.column_stack([pin.rnea(model, data, q, np.zeros(7), e) for e in np.eye(7)])
+        np.testing.assert_allclose(mass, mass.T, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.triu(pin.crba(model, data, q)), np.triu(mass), atol=1e-14)
+        assert np.linalg.eigvalsh(mass)[0] > 0, q
+
+
+def test_seven_joint_shoulder_gimbal_posture_is_singular():
+    """At flexion 90 deg the internal-rotation axis lies along the abduction axis."""
+    data = _SEVEN.createData()
+    q = np.zeros(7)
+    q[1], q[3] = np.pi / 2, 0.5
+    assert abs(np.linalg.eigvalsh(pin.crba(_SEVEN, data, q))[0]) < 1e-12
+    q[1] = np.pi / 4
+    assert np.linalg.eigvalsh(pin.crba(_SEVEN, data, q))[0] > 1e-4
+
+
+def test_seven_joint_gravity_is_well_within_the_torque_limits():
+    data = _SEVEN.createData()
+    peak = np.max(
+        [
+            abs(pin.computeGeneralizedGravity(_SEVEN, data, q))
+            for q in _in_range_states(_SEVEN, 300, 2)
+        ],
+        axis=0,
+    )
+    assert np.all(peak < 0.25 * _SEVEN.effortLimit), peak / _SEVEN.effortLimit
+    assert peak[0] > 6.0 and peak[-1] > 0.2  # the whole arm at the shoulder, the hand at the wrist
+
+
+def test_seven_joint_arm_with_four_joints_at_zero_has_the_paper_arm_gravity():
+    """Forearm and hand together carry the paper's forearm + hand mass and mass centre."""
+    three = pin.buildModelFromUrdf(str(ARM_URDF))
+    d3, d7 = three.createData(), _SEVEN.createData()
+    for q in _in_range_states(three, 50, seed=3):
+        q7 = np.zeros(7)
+        q7[[0, 1, 3]] = q
+        np.testing.assert_allclose(
+            pin.computeGeneralizedGravity(_SEVEN, d7, q7)[[0, 1, 3]],
+            pin.computeGeneralizedGravity(three, d3, q),
+            atol=1e-12,
+        )
+
+
+@pytest.mark.parametrize(
+    "joint,setup,direction",
+    [
+        ("elbow_flexion", {}, (1, 0, 0)),  # forward
+        ("shoulder_internal_rotation", {"elbow_flexion": np.pi / 2}, (0, 1, 0)),  # to the body
+        ("forearm_pronation", {"elbow_flexion": np.pi / 2, "wrist_flexion": 0.5}, (0, 0, -1)),
+        ("wrist_flexion", {}, (0, 1, 0)),  # towards the palm, which faces the body
+        ("wrist_radial_deviation", {}, (1, 0, 0)),  # towards the thumb, forward
+    ],
+)
+def test_seven_joint_positive_directions(joint, setup, direction):
+    """Each joint's name says where a small positive step moves the fingertip (right arm)."""
+    data = _SEVEN.createData()
+    tip = _SEVEN.getFrameId("fingertip")
+
+    def fingertip(q):
+        pin.framesForwardKinematics(_SEVEN, data, q)
+        return data.oMf[tip].translation.copy()
+
+    q = np.zeros(7)
+    for name, value in setup.items():
+        q[_SEVEN.getJointId(name) - 1] = value
+    step = q.copy()
+    step[_SEVEN.getJointId(joint) - 1] += 1e-3
+    move = fingertip(step) - fingertip(q)
+    assert np.dot(move / np.linalg.norm(move), direction) > 0.9, move

@@ -436,3 +436,12 @@ def test_seven_joint_positive_directions(joint, setup, direction):
     step[_SEVEN.getJointId(joint) - 1] += 1e-3
     move = fingertip(step) - fingertip(q)
     assert np.dot(move / np.linalg.norm(move), direction) > 0.9, move
+
+
+def test_seven_joint_arm_in_memory_is_the_shipped_file():
+    """ArmModel.from_parameters builds any LimbParameters without writing a file."""
+    arm = ArmModel.from_parameters(arm_from_anthropometry(joints=7))
+    assert arm.nq == 7 and arm.urdf_path is None
+    assert arm.joint_names == build_models(default_urdf(7), geometry=False).joint_names
+    _same_dynamics(arm.model, _SEVEN)
+    assert np.allclose(arm.effort_limit, [40, 40, 20, 30, 5, 6, 6])

@@ -300,6 +300,11 @@ class ArmParameters:
                 raise ExoIlcInputError(f"joint {name!r}: limits {lim} are not a valid range")
 
     @property
+    def segments(self) -> tuple[Segment, Segment]:
+        """The real links: (upper arm, forearm + hand)."""
+        return (self.upper_arm, self.forearm_hand)
+
+    @property
     def masses(self) -> tuple[float, float, float]:
         """(m1, m2, m3) in kg, as in the paper's section 4."""
         return (0.0, self.upper_arm.mass, self.forearm_hand.mass)

@@ -86,7 +86,7 @@ def resolve_mesh(
         ``package://P/rest`` is ``D/P/rest`` for the first folder ``D`` of ``dirs`` that has
         it, or ``D/rest`` for a folder ``D`` named ``P`` (the package's own folder, e.g. a
         parent of the URDF). A relative path is tried from the URDF's folder, then from each
-        of its parents.
+        of its parents. The path returned is normalised (no ``..``).
     """
     dirs = package_dirs(urdf_path) if dirs is None else dirs
     if filename.startswith("file://"):

@@ -110,12 +110,6 @@ def _chain(params: ArmParameters | LimbParameters) -> list[tuple]:
     ]
 
 
-def _segments(params: ArmParameters | LimbParameters) -> tuple[Segment, ...]:
-    if isinstance(params, ArmParameters):
-        return (params.upper_arm, params.forearm_hand)
-    return params.segments
-
-
 def _arm_robot(params: ArmParameters | LimbParameters) -> yourdfpy.Robot:
     links = [yourdfpy.Link(name="shoulder_base")]
     joints = []
@@ -147,7 +141,7 @@ def _arm_robot(params: ArmParameters | LimbParameters) -> yourdfpy.Robot:
             type="fixed",
             parent=parent,
             child="fingertip",
-            origin=_translation(0.0, 0.0, -_segments(params)[-1].length),
+            origin=_translation(0.0, 0.0, -params.segments[-1].length),
         )
     )
     return yourdfpy.Robot(name=params.name, links=links, joints=joints)
@@ -214,7 +208,7 @@ def write_arm_urdf(params: ArmParameters | LimbParameters, path: str | os.PathLi
     if path.suffix != ".urdf":
         raise ExoIlcInputError(f"URDF output path must end in .urdf, got {str(path)!r}")
     text = arm_urdf_text(params)
-    for seg in _segments(params):
+    for seg in params.segments:
         obj = trimesh.exchange.obj.export_obj(_frustum_mesh(seg), include_normals=False)
         atomic_write_bytes(path.parent / "meshes" / f"{seg.name}.obj", obj.encode())
     atomic_write_bytes(path, text.encode("utf-8"))
@@ -445,6 +439,8 @@ class UrdfModels:
         could not be read); empty when the geometry is complete.
     welded : tuple of str
         Movable joints made fixed (at q = 0) because they are off the chain to ``tip``.
+    urdf : yourdfpy.URDF or None
+        The file as :func:`load_urdf` read it (joint types as written, before welding).
     """
 
     model: object
@@ -452,6 +448,7 @@ class UrdfModels:
     visual_model: object
     missing_meshes: tuple[str, ...] = ()
     welded: tuple[str, ...] = ()
+    urdf: yourdfpy.URDF | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -557,7 +554,7 @@ def build_models(
     import pinocchio as pin
 
     path = Path(path)
-    load_urdf(path)  # numbers, structure and physics, naming the link or joint
+    urdf = load_urdf(path)  # numbers, structure and physics, naming the link or joint
     root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
     welded = _weld_off_chain(root.getroot(), tip, str(path)) if tip is not None else []
     _check_serial(root.getroot(), str(path))
@@ -590,4 +587,4 @@ def build_models(
             MissingMeshWarning,
             stacklevel=2,
         )
-    return UrdfModels(model, shapes[0], shapes[1], tuple(missing), tuple(welded))
+    return UrdfModels(model, shapes[0], shapes[1], tuple(missing), tuple(welded), urdf)

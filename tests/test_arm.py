@@ -1,6 +1,7 @@
 """Arm parameters: frustum formulas against numerical integration, anthropometry."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -167,3 +168,11 @@ def test_seven_joint_arm_scales_per_segment():
 def test_only_three_or_seven_joints(joints):
     with pytest.raises(ExoIlcInputError, match="joints must be 3 or 7"):
         arm_from_anthropometry(joints=joints)
+
+
+def test_limb_refuses_repeated_link_names():
+    arm = arm_from_anthropometry(joints=7)
+    joints = list(arm.joints)
+    joints[1] = replace(joints[1], child="shoulder_fictive_1")
+    with pytest.raises(ExoIlcInputError, match="link names repeat"):
+        replace(arm, joints=tuple(joints))

@@ -384,9 +384,16 @@ class LimbParameters:
     def __post_init__(self):
         if not self.joints or not isinstance(self.joints[-1].child, Segment):
             raise ExoIlcInputError(f"arm {self.name!r}: the last joint must carry a segment")
-        names = [j.name for j in self.joints]
-        if len(set(names)) != len(names):
-            raise ExoIlcInputError(f"arm {self.name!r}: joint names repeat: {names}")
+        for kind, names in (
+            ("joint", [j.name for j in self.joints]),
+            (
+                "link",
+                ["shoulder_base", "fingertip"]
+                + [getattr(j.child, "name", j.child) for j in self.joints],
+            ),
+        ):
+            if len(set(names)) != len(names):
+                raise ExoIlcInputError(f"arm {self.name!r}: {kind} names repeat: {names}")
         for j in self.joints:
             lim = j.limits
             if not (lim.lower < lim.upper and lim.velocity > 0 and lim.effort > 0):

@@ -1,4 +1,4 @@
-"""Parameters of the 3-DOF upper-limb arm: frustum inertia, anthropometry, joint limits.
+"""Parameters of the upper-limb arms (3 and 7 joints): anthropometry, frustums, joint limits.
 
 The paper (Lazarevic et al., section 4) gives only the masses m1 = 0 (fictive body of the
 two-axis shoulder), m2 = 1.4 kg (upper arm) and m3 = 1.1 kg (forearm + hand). Those are
@@ -15,6 +15,10 @@ left, z up; the arm hangs straight down at q = 0.
 * q2, shoulder flexion/extension, about the y axis (axes of q1 and q2 intersect at the
   shoulder);
 * q3, elbow flexion/extension, about the y axis, at the lower end of the upper arm.
+
+The seven-joint arm (:class:`LimbParameters`, ``arm_from_anthropometry(joints=7)``) adds
+shoulder internal rotation, forearm pronation and wrist flexion and radial deviation, with the
+hand its own segment (:data:`SEVEN_JOINTS`).
 """
 
 from __future__ import annotations
@@ -98,46 +102,29 @@ DEFAULT_LIMITS = (
 # collects the strength data of every upper-limb degree of freedom; Delp, Grierson & Buchanan
 # 1996, J. Biomech. 29:1371, for the wrist); we use the lower end, for a 50 kg body.
 _AAOS7 = "AAOS normal range of motion (Greene & Heckman 1994); strength: Holzbaur et al. 2005"
+
+
+def _deg(lower: float, upper: float, speed: float, effort: float) -> JointLimits:
+    return JointLimits(math.radians(lower), math.radians(upper), speed, effort, _AAOS7)
+
+
 SEVEN_JOINTS: tuple[tuple[str, tuple[float, float, float], JointLimits], ...] = (
     # (name = positive direction, axis at q = 0, limits)
     ("shoulder_abduction", (-1.0, 0.0, 0.0), DEFAULT_LIMITS[0]),
     ("shoulder_flexion", (0.0, -1.0, 0.0), DEFAULT_LIMITS[1]),
     # about the upper arm's long axis (up): the flexed forearm swings towards the body
-    (
-        "shoulder_internal_rotation",
-        (0.0, 0.0, 1.0),
-        JointLimits(math.radians(-90), math.radians(70), 8.0, 20.0, _AAOS7),
-    ),
+    ("shoulder_internal_rotation", (0.0, 0.0, 1.0), _deg(-90, 70, 8.0, 20.0)),
     ("elbow_flexion", (0.0, -1.0, 0.0), DEFAULT_LIMITS[2]),
     # about the forearm's long axis, at the elbow (the radius turns with the hand)
-    (
-        "forearm_pronation",
-        (0.0, 0.0, 1.0),
-        JointLimits(math.radians(-80), math.radians(80), 10.0, 5.0, _AAOS7),
-    ),
+    ("forearm_pronation", (0.0, 0.0, 1.0), _deg(-80, 80, 10.0, 5.0)),
     # at the wrist: the hand bends towards the palm (which faces the body at q = 0) ...
-    (
-        "wrist_flexion",
-        (1.0, 0.0, 0.0),
-        JointLimits(math.radians(-70), math.radians(80), 10.0, 6.0, _AAOS7),
-    ),
+    ("wrist_flexion", (1.0, 0.0, 0.0), _deg(-70, 80, 10.0, 6.0)),
     # ... and towards the thumb (forward at q = 0)
-    (
-        "wrist_radial_deviation",
-        (0.0, -1.0, 0.0),
-        JointLimits(math.radians(-30), math.radians(20), 10.0, 6.0, _AAOS7),
-    ),
+    ("wrist_radial_deviation", (0.0, -1.0, 0.0), _deg(-30, 20, 10.0, 6.0)),
 )
 #: Which link each of SEVEN_JOINTS moves: a segment, or a massless link (shared centre).
-_SEVEN_CHILDREN = (
-    "shoulder_fictive_1",
-    "shoulder_fictive_2",
-    "upper_arm",
-    "elbow_fictive",
-    "forearm",
-    "wrist_fictive",
-    "hand",
-)
+_SEVEN_CHILDREN = ("shoulder_fictive_1", "shoulder_fictive_2", "upper_arm", "elbow_fictive")
+_SEVEN_CHILDREN += ("forearm", "wrist_fictive", "hand")
 
 
 @dataclass(frozen=True)
@@ -535,8 +522,6 @@ def arm_from_anthropometry(
     t = ANTHROPOMETRY[key]
     sex_text = f", {sex}" if sex else ""
     source = f"{t.name}: body mass {body_mass:g} kg, height {height:g} m{sex_text}"
-    if joints == 7:
-        return _seven_joint_arm(t, body_mass, height, source)
     ua_len = t.upper_arm_length * height
     fa_len = t.forearm_length * height
     fh_len = fa_len + t.hand_length * height
@@ -548,6 +533,8 @@ def arm_from_anthropometry(
         t.upper_arm_density,
         ua_len,
     )
+    if joints == 7:
+        return _seven_joint_arm(t, upper, body_mass, height, source)
     fore = frustum_segment(
         "forearm_hand",
         fh_len,
@@ -559,19 +546,12 @@ def arm_from_anthropometry(
     return ArmParameters(upper_arm=upper, forearm_hand=fore, source=source)
 
 
-def _seven_joint_arm(t, body_mass: float, height: float, source: str) -> LimbParameters:
-    ua_len, fa_len, ha_len = (
-        x * height for x in (t.upper_arm_length, t.forearm_length, t.hand_length)
-    )
+def _seven_joint_arm(
+    t, upper: Segment, body_mass: float, height: float, source: str
+) -> LimbParameters:
+    fa_len, ha_len = t.forearm_length * height, t.hand_length * height
     segments = {
-        "upper_arm": frustum_segment(
-            "upper_arm",
-            ua_len,
-            t.upper_arm_mass * body_mass,
-            t.upper_arm_com,
-            t.upper_arm_density,
-            ua_len,
-        ),
+        "upper_arm": upper,
         "forearm": frustum_segment(
             "forearm",
             fa_len,

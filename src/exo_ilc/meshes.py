@@ -49,9 +49,10 @@ def package_dirs(urdf_path: str | os.PathLike) -> tuple[Path, ...]:
     -------
     tuple of Path
         In search order, existing folders only: the URDF's folder and each of its parents;
-        the entries of ``ROS_PACKAGE_PATH`` (ROS 1); ``<prefix>/share`` for each entry of
-        ``AMENT_PREFIX_PATH`` (ROS 2); the share folder of installed description packages
-        (example-robot-data: ``<site-packages>/cmeel.prefix/share``).
+        the entries of ``ROS_PACKAGE_PATH`` (ROS 1; not crawled below their first level);
+        ``<prefix>/share`` for each entry of ``AMENT_PREFIX_PATH`` (ROS 2); the share folder
+        of installed description packages (example-robot-data:
+        ``<site-packages>/cmeel.prefix/share``).
     """
     here = Path(urdf_path).resolve().parent
     dirs = [here, *here.parents]

@@ -6,6 +6,7 @@ validation need only numpy.
 """
 
 import builtins
+import pickle
 
 import numpy as np
 import pytest
@@ -177,7 +178,8 @@ def test_closed_loop_trial_tracks_and_repeats(plant):
     travel = np.array([0.4, 0.3, 0.4])
     assert np.all(np.abs(first.data.e).max(axis=0) < 0.25 * travel)  # zero feedforward
     assert first.saturated_samples == 0
-    again = plant.run_trial(np.zeros_like(ref.q), ref, STIFF)
+    # the same input twice gives the same trajectory, also on a pickled copy (process pools)
+    again = pickle.loads(pickle.dumps(plant)).run_trial(np.zeros_like(ref.q), ref, STIFF)
     np.testing.assert_array_equal(first.data.q, again.data.q)
     np.testing.assert_array_equal(first.torque, again.torque)
     # qdd is the mean acceleration over each sample

@@ -175,7 +175,6 @@ class MusculoskeletalPlant(Plant):
         axial_hold: float = 0.0,
     ):
         mujoco, _ = require_mujoco()
-        self._mj = mujoco
         self.options = MyoOptions(passive_scale, dict(tone or {}), spasticity, body_mass)
         if nominal is None:
             from exo_ilc.urdf import default_urdf
@@ -254,7 +253,7 @@ class MusculoskeletalPlant(Plant):
         m = self.model
         qpos, qvel = m.qpos0.copy(), np.zeros(m.nv)
         qpos[self._qadr], qvel[self._dadr] = mc, mdc
-        joint = int(self._mj.mjtEq.mjEQ_JOINT)
+        joint = int(require_mujoco()[0].mjtEq.mjEQ_JOINT)
         for i in range(m.neq):  # the girdle follows: q1 = p(q2), a polynomial of degree 4
             if m.eq_type[i] != joint:
                 continue
@@ -286,7 +285,7 @@ class MusculoskeletalPlant(Plant):
         mujoco.MjData
             The plant's data, forward-computed.
         """
-        mj, m, d = self._mj, self.model, self._data
+        mj, m, d = require_mujoco()[0], self.model, self._data
         hint = 0.0 if reference is None else self._plane_hint(reference, np.asarray(q0, float))
         qpos, qvel = self.model_state(q0, qd0, hint)
         mj.mj_resetData(m, d)
@@ -335,7 +334,7 @@ class MusculoskeletalPlant(Plant):
         tau_patient = np.asarray(tau_patient, dtype=float)
         if tau_patient.shape != (N, 3) or not np.all(np.isfinite(tau_patient)):
             raise ExoIlcInputError(f"tau_patient must be a finite ({N}, 3) array")
-        mj, m = self._mj, self.model
+        mj, m = require_mujoco()[0], self.model
         m.opt.timestep = reference.dt
         d = self.reset(q0, qd0, reference)
         W = u_ff + _pd_reference(reference, feedback)

@@ -204,6 +204,20 @@ def test_tone_spasticity_and_body_mass_change_the_arm(mujoco, plant):
     assert heavy.model.body_subtreemass[hum] == pytest.approx(2 * plant.model.body_subtreemass[hum])
 
 
+def test_muscles_that_cross_locked_joints_only_move_nothing(plant, monkeypatch):
+    from exo_ilc.sim import musculoskeletal
+    from exo_ilc.sim.myo import model
+
+    ref = Reference.quintic([0.3, 0.2, 0.4], duration=0.3, dt=1e-3)
+    slim = plant.run_trial(np.zeros_like(ref.q), ref, STIFF)
+    monkeypatch.setattr(model, "_BASE", {})
+    monkeypatch.setattr(model, "_idle_tendons", lambda mujoco, m, poses=20: set())
+    full = musculoskeletal.MusculoskeletalPlant()
+    assert full.model.nu == 63 and plant.model.nu < 63
+    result = full.run_trial(np.zeros_like(ref.q), ref, STIFF)
+    np.testing.assert_array_equal(result.data.q, slim.data.q)
+
+
 @pytest.mark.parametrize(
     ("options", "key"),
     [

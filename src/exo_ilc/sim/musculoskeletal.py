@@ -210,7 +210,10 @@ class MusculoskeletalPlant(Plant):
 
     # ------------------------------------------------------------------ set-up
     def _actuators(self, names) -> np.ndarray:
-        return np.array([self.model.actuator(a).id for a in muscles_of(names)], dtype=np.int64)
+        m = self.model
+        present = {m.actuator(i).name for i in range(m.nu)}  # idle ones were removed
+        ids = [m.actuator(a).id for a in muscles_of(names) if a in present]
+        return np.array(ids, dtype=np.int64)
 
     def _activation_vector(self) -> np.ndarray:
         tone = np.zeros(self.model.nu)

@@ -186,6 +186,23 @@ def test_closed_loop_trial_tracks_and_repeats(plant):
     np.testing.assert_allclose(first.data.qdd[:-1] * 1e-3, np.diff(first.data.qd, axis=0))
 
 
+def test_disturbance_enters_as_the_nominal_arms_torque(plant):
+    from exo_ilc.dynamics.rigid_body import mass_matrix
+
+    ref = _hold([0.3, 0.2, 0.3], samples=50)
+    eta = np.tile([0.5, -0.3, 0.8], (50, 1))
+    tau = mass_matrix(plant.nominal, plant.nominal.workspace(), ref.q[0]) @ eta[0]
+    zero = np.zeros_like(ref.q)
+    by_eta = plant.run_trial(zero, ref, STIFF, eta=eta)
+    by_torque = plant.run_trial(zero, ref, STIFF, eta=0 * eta, tau_patient=np.tile(tau, (50, 1)))
+    still = plant.run_trial(zero, ref, STIFF)
+    # the same force over the first sample: the same state after it, another than without
+    np.testing.assert_allclose(by_eta.data.q[:2], by_torque.data.q[:2], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(by_eta.data.qd[1], by_torque.data.qd[1], rtol=0, atol=1e-12)
+    assert np.abs(by_eta.data.qd[1] - still.data.qd[1]).max() > 1e-5
+    np.testing.assert_array_equal(by_torque.torque[0], still.torque[0])  # v excludes them
+
+
 def test_tone_spasticity_and_body_mass_change_the_arm(mujoco, plant):
     from exo_ilc.sim.musculoskeletal import MusculoskeletalPlant
     from exo_ilc.sim.myo.model import reference_body_mass

@@ -175,7 +175,9 @@ class MusculoskeletalPlant(Plant):
         axial_hold: float = 0.0,
     ):
         mujoco, _ = require_mujoco()
-        self.options = MyoOptions(passive_scale, {} if tone is None else tone, spasticity, body_mass)
+        self.options = MyoOptions(
+            passive_scale, {} if tone is None else tone, spasticity, body_mass
+        )
         if nominal is None:
             from exo_ilc.urdf import default_urdf
 

@@ -250,22 +250,33 @@ def _base_model():
     """The compiled myoarm_r with locked joints and no contacts (built once per process)."""
     if "model" not in _BASE:
         mujoco, myo_sim = require_mujoco()
-        with warnings.catch_warnings():  # myo_sim attaches fragments with an empty prefix
-            warnings.simplefilter("ignore", UserWarning)
-            spec = myo_sim.load_spec("myoarm_r")
-            for joint in list(spec.joints):
-                if joint.name not in SHOULDER_JOINTS and not joint.name.startswith(_GIRDLE):
-                    spec.delete(joint)
-            spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-            idle = _idle_tendons(mujoco, spec.compile())
-            for actuator in list(spec.actuators):
-                if actuator.target in idle:
-                    spec.delete(actuator)
-            for tendon in list(spec.tendons):
-                if tendon.name in idle:
-                    spec.delete(tendon)
-            _BASE["model"] = spec.compile()
+        # myo_sim attaches fragments with an empty prefix; MuJoCo warns of it (a Python
+        # warning, a line on stdout and a MUJOCO_LOG.TXT in the working folder): keep quiet.
+        handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda message: None)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                _BASE["model"] = _build(mujoco, myo_sim.load_spec("myoarm_r"))
+        finally:
+            mujoco.set_mju_user_warning(handler)
     return _BASE["model"]
+
+
+def _build(mujoco, spec):
+    """Lock the joints the exoskeleton does not move, drop contacts and idle muscles."""
+    for joint in list(spec.joints):
+        if joint.name not in SHOULDER_JOINTS and not joint.name.startswith(_GIRDLE):
+            spec.delete(joint)
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    idle = _idle_tendons(mujoco, spec.compile())
+    for actuator in list(spec.actuators):
+        if actuator.target in idle:
+            spec.delete(actuator)
+    for tendon in list(spec.tendons):
+        if tendon.name in idle:
+            spec.delete(tendon)
+    return spec.compile()
 
 
 def _idle_tendons(mujoco, model, poses: int = 20) -> set:

@@ -34,6 +34,9 @@ __all__ = [
     "load_myoarm",
     "require_mujoco",
     "MYO_INSTALL_HINT",
+    "muscles_of",
+    "arm_bodies",
+    "reference_body_mass",
 ]
 
 MYO_INSTALL_HINT = "the musculoskeletal patient needs MyoSuite (MuJoCo): pip install exo-ilc[myo]"

@@ -272,8 +272,8 @@ def test_fast_3r_path_equals_generic_kernels(patient, arms, scenario, rpr_path):
     """The register-resident 3-revolute path against the generic (reference) kernels."""
     ref, fb = scenario.reference(), scenario.feedback()
     nominal, plant = kernels.pack_model(arms["nominal"]), kernels.pack_model(arms[patient])
-    assert kernels._serial_3r(nominal[0][None]) and kernels._serial_3r(plant[0][None])
-    assert not kernels._serial_3r(
+    assert kernels.is_serial_3r(nominal[0][None]) and kernels.is_serial_3r(plant[0][None])
+    assert not kernels.is_serial_3r(
         kernels.pack_model(pin.buildModelFromUrdf(str(rpr_path)))[0][None]
     )
     rng = np.random.default_rng(11)
@@ -319,8 +319,8 @@ def test_fast_3r_path_on_general_geometry(seed, scenario):
     nominal = kernels.pack_model(_general_3r(seed))
     shared = kernels.pack_model(_general_3r(seed, inertia_scale=1.3))
     other = kernels.pack_model(_general_3r(seed + 10))
-    assert kernels._same_geometry(nominal[0], shared[0])
-    assert not kernels._same_geometry(nominal[0], other[0])
+    assert kernels.same_geometry(nominal[0], shared[0])
+    assert not kernels.same_geometry(nominal[0], other[0])
     # pack3: C_i z is the joint axis, the placement rotations are proper rotations.
     P = kernels.pack3(nominal[0])
     for i in range(3):

@@ -10,7 +10,9 @@ Follows Pinocchio's split between an immutable model and a workspace created fro
 * :func:`gravity` -- g(q);
 * :func:`forward_dynamics` -- ABA;
 * :func:`inverse_dynamics` -- RNEA;
-* :func:`computed_torque` -- the inner loop of eq. (9), ``v = A(q) u + n(q, qd)``.
+* :func:`computed_torque` -- the inner loop of eq. (9), ``v = A(q) u + n(q, qd)``;
+* :func:`inverse_dynamics_along`, :func:`forward_dynamics_along` -- RNEA and ABA at every
+  sample of a trajectory (N states at once), the one place that loop is written.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ __all__ = [
     "forward_dynamics",
     "inverse_dynamics",
     "computed_torque",
+    "inverse_dynamics_along",
+    "forward_dynamics_along",
 ]
 
 
@@ -340,3 +344,87 @@ def computed_torque(arm: ArmModel, data: pin.Data, q, qd, u) -> np.ndarray:
     """
     q, qd = _vec(arm, q, "q", "computed_torque"), _vec(arm, qd, "qd", "computed_torque")
     return pin.rnea(arm.model, data, q, qd, _vec(arm, u, "u", "computed_torque"))
+
+
+def _along(model, q, qd, x, names: tuple[str, str, str], func: str) -> tuple:
+    """Three trajectories as float (N, n) arrays of one shape, for ``model``; else one line."""
+    n = model.nv
+    arrays = []
+    for name, a in zip(names, (q, qd, x), strict=True):
+        try:
+            a = np.asarray(a, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ExoIlcInputError(f"{func}: {name} must be a numeric array: {exc}") from exc
+        if a.ndim != 2 or a.shape[1] != n:
+            raise ExoIlcInputError(
+                f"{func}: {name} must have shape (N, {n}) (one row per sample), got {a.shape}"
+            )
+        arrays.append(a)
+    if not arrays[0].shape == arrays[1].shape == arrays[2].shape:
+        raise ExoIlcInputError(
+            f"{func}: {', '.join(names)} must have one shape, got "
+            + ", ".join(str(a.shape) for a in arrays)
+        )
+    return tuple(arrays)
+
+
+def inverse_dynamics_along(arm, q, qd, qdd, data: pin.Data | None = None) -> np.ndarray:
+    """tau(t_k) = RNEA(q_k, qd_k, qdd_k) at every sample of a trajectory (Pinocchio).
+
+    Parameters
+    ----------
+    arm : ArmModel or pinocchio.Model
+    q, qd, qdd : (N, n) array_like
+        Positions (rad), velocities (rad/s) and accelerations (rad/s^2), one row a sample.
+    data : pinocchio.Data, optional
+        A workspace of the model; default a new one.
+
+    Returns
+    -------
+    (N, n) array
+        Joint torques (N m); with ``qdd = u`` the computed torque of eq. (9) along the
+        samples.
+
+    Examples
+    --------
+    >>> from exo_ilc.urdf import default_urdf
+    >>> arm = ArmModel.load(default_urdf())
+    >>> inverse_dynamics_along(arm, np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 3))).shape
+    (5, 3)
+    """
+    model = getattr(arm, "model", arm)
+    q, qd, qdd = _along(model, q, qd, qdd, ("q", "qd", "qdd"), "inverse_dynamics_along")
+    data = model.createData() if data is None else data
+    tau = np.empty_like(q)
+    rnea = pin.rnea
+    for k in range(q.shape[0]):
+        tau[k] = rnea(model, data, q[k], qd[k], qdd[k])
+    return tau
+
+
+def forward_dynamics_along(arm, q, qd, tau, data: pin.Data | None = None) -> np.ndarray:
+    """qdd(t_k) = ABA(q_k, qd_k, tau_k) at every sample of a trajectory (Pinocchio).
+
+    Parameters
+    ----------
+    arm : ArmModel or pinocchio.Model
+    q, qd : (N, n) array_like
+        Positions (rad) and velocities (rad/s), one row a sample.
+    tau : (N, n) array_like
+        Joint torques (N m).
+    data : pinocchio.Data, optional
+        A workspace of the model; default a new one.
+
+    Returns
+    -------
+    (N, n) array
+        Joint accelerations (rad/s^2).
+    """
+    model = getattr(arm, "model", arm)
+    q, qd, tau = _along(model, q, qd, tau, ("q", "qd", "tau"), "forward_dynamics_along")
+    data = model.createData() if data is None else data
+    qdd = np.empty_like(q)
+    aba = pin.aba
+    for k in range(q.shape[0]):
+        qdd[k] = aba(model, data, q[k], qd[k], tau[k])
+    return qdd

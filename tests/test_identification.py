@@ -15,6 +15,7 @@ from exo_ilc.arm import paper_arm
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.disturbance import PAPER_DISTURBANCE
 from exo_ilc.dynamics.identification import (
+    PARAMETER_NAMES,
     PatientIdentifier,
     inertia_from_log_cholesky,
     log_cholesky_from_inertia,
@@ -111,6 +112,47 @@ def test_noise_free_trials_identify_the_patient_despite_eta(arms, which):
     # the upper arm turns about a fixed point: its mass alone has no effect on the dynamics
     assert "shoulder_flexion.m" in est.not_estimable
     assert est.relative_residual < 1e-5
+
+
+def _named_in(messages, phrase: str) -> list[str]:
+    """The parameters listed by the message containing ``phrase`` (none: [])."""
+    found = [m for m in messages if phrase in m]
+    assert len(found) <= 1, found
+    return found[0].rsplit(": ", 1)[1].split(", ") if found else []
+
+
+def test_messages_tell_parameters_without_effect_from_dependent_ones(arms):
+    """'No effect' names only parameters whose column of Pinocchio's joint-torque regressor
+    is zero along the trials; the other parameters beyond the identifiable basis are named
+    not separately identifiable (their columns are not zero)."""
+    nominal, patients = arms
+    ident = PatientIdentifier(nominal, stride=10)
+    data = _trials(nominal, patients["mass"])
+    for d in data:
+        ident.add_trial(d.t, d.q, d.tau, d.qd, d.qdd)
+    est = ident.estimate()
+    no_effect = _named_in(est.messages, "have no effect")
+    dependent = _named_in(est.messages, "not separately identifiable")
+    assert no_effect == ["shoulder_flexion.m"]
+    assert dependent and not set(dependent) & set(no_effect)
+    assert set(no_effect + dependent) <= set(est.not_estimable)
+    model = nominal.model
+    work = model.createData()
+    Y = np.vstack(
+        [
+            pin.computeJointTorqueRegressor(model, work, d.q[k], d.qd[k], d.qdd[k])
+            for d in data
+            for k in range(0, d.t.size, 10)
+        ]
+    )
+    column = {
+        f"{model.names[j]}.{p}": float(np.linalg.norm(Y[:, 10 * (j - 1) + i]))
+        for j in range(1, model.njoints)
+        for i, p in enumerate(PARAMETER_NAMES)
+    }
+    largest = max(column.values())
+    assert all(column[name] <= 1e-12 * largest for name in no_effect)
+    assert all(column[name] > 1e-3 * largest for name in dependent), dependent
 
 
 def test_noisy_positions_identify_the_patient_within_two_percent(arms):

@@ -33,10 +33,13 @@ length^2; 0.1 for a log length factor). The identifiable (base) combinations com
 numerical rank of the stacked, scaled regressor of the differences (SVD; a basis of them is
 named by QR with column pivoting, ``scipy.linalg.qr``):
 
-* directions below the rank tolerance have no effect on the dynamics of the motions seen
-  (on the paper's arm the upper arm's mass and axial inertia: it turns about a fixed point);
-  they are reported and left to the weak prior and physical consistency (holding them at the
-  prior can contradict physical consistency once the identifiable combinations are fixed);
+* directions below the rank tolerance are not determined by the motions seen; they are
+  reported -- as parameters without effect (a zero regressor column: on the paper's arm the
+  upper arm's mass, since it turns about a fixed point) or as parameters not separately
+  identifiable (a non-zero column that depends linearly on the others: on the paper's arm
+  three of the upper arm's rotational inertias), see :mod:`exo_ilc.dynamics.identified`
+  -- and left to the weak prior and physical consistency (holding them at the prior can
+  contradict physical consistency once the identifiable combinations are fixed);
 * directions whose standard error exceeds ``max_relative_error`` of their scale (too still,
   too short or too noisy a trial) are reported and held at the prior (weight ``rho_fixed``);
 * the others get the weak ``prior_weight``.
@@ -44,6 +47,10 @@ named by QR with column pivoting, ``scipy.linalg.qr``):
 Also identified, optionally: the length of the segment before every joint with a non-zero
 placement (a log factor on the placement), since a length mismatch is not representable by
 inertias alone.
+
+The body parameters and their log-Cholesky map live in :mod:`exo_ilc.dynamics.inertia`, the
+result in :mod:`exo_ilc.dynamics.identified`, the checks and derivatives of measured data in
+:mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -54,9 +61,15 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
 
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.identified import Identification, unidentified_parameters
+from exo_ilc.dynamics.inertia import (
+    PARAMETER_NAMES,
+    inertia_from_log_cholesky,
+    log_cholesky_from_inertia,
+)
+from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along
+from exo_ilc.dynamics.trial_data import check_finite, zero_phase_derivatives
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -68,225 +81,6 @@ __all__ = [
     "Identification",
     "PatientIdentifier",
 ]
-
-#: Names of the ten dynamic parameters of one body (Pinocchio's order).
-PARAMETER_NAMES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
-
-
-def log_cholesky_from_inertia(inertia: pin.Inertia) -> np.ndarray:
-    """Log-Cholesky coordinates theta (10,) of a physical body (inverse of Pinocchio's map).
-
-    The pseudo-inertia J (4 x 4, positive definite) factors as ``J = U U^T`` with U upper
-    triangular, ``U = e^alpha [[e^d1, s12, s13, t1], [0, e^d2, s23, t2], [0, 0, e^d3, t3],
-    [0, 0, 0, 1]]``; theta = (alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3).
-
-    Parameters
-    ----------
-    inertia : pinocchio.Inertia
-        A physically consistent body (positive-definite pseudo-inertia).
-
-    Raises
-    ------
-    ExoIlcInputError
-        When the body is not physical (pseudo-inertia not positive definite, e.g. zero mass).
-    """
-    J = inertia.toPseudoInertia().toMatrix()
-    flip = J[::-1, ::-1]
-    try:
-        L = np.linalg.cholesky(flip)
-    except np.linalg.LinAlgError as exc:
-        raise ExoIlcInputError(
-            f"body of mass {inertia.mass:g} kg is not physical (pseudo-inertia not positive "
-            "definite): it has no log-Cholesky coordinates"
-        ) from exc
-    U = L[::-1, ::-1]
-    ea = U[3, 3]
-    Un = U / ea
-    return np.array(
-        [
-            np.log(ea),
-            np.log(Un[0, 0]),
-            np.log(Un[1, 1]),
-            np.log(Un[2, 2]),
-            Un[0, 1],
-            Un[1, 2],
-            Un[0, 2],
-            Un[0, 3],
-            Un[1, 3],
-            Un[2, 3],
-        ]
-    )
-
-
-def inertia_from_log_cholesky(theta) -> pin.Inertia:
-    """The body of log-Cholesky coordinates theta (always physical).
-
-    Parameters
-    ----------
-    theta : (10,) array_like
-        Log-Cholesky coordinates.
-    """
-    return pin.Inertia.FromLogCholeskyParameters(pin.LogCholeskyParameters(np.asarray(theta)))
-
-
-def check_finite(name: str, x: np.ndarray, columns: tuple[str, ...] | None = None) -> None:
-    """Refuse NaN/Inf, naming the first bad sample and column.
-
-    Parameters
-    ----------
-    name : str
-        Signal name used in the message (e.g. ``"q"``).
-    x : (N, n) array
-    columns : tuple of str, optional
-        Column names (default ``name1``, ``name2``, ...).
-
-    Raises
-    ------
-    ExoIlcInputError
-    """
-    bad = ~np.isfinite(x)
-    if bad.any():
-        k, j = np.argwhere(bad)[0]
-        col = columns[j] if columns else f"{name}{j + 1}"
-        raise ExoIlcInputError(
-            f"trial data {name!r}: {x[k, j]} at sample {int(k)}, column {col!r} "
-            "(NaN and Inf cannot be identified from)"
-        )
-
-
-def zero_phase_derivatives(t, q, window: float = 0.05, order: int = 4):
-    """Smoothed q and its first two derivatives by a Savitzky-Golay filter (zero phase).
-
-    Parameters
-    ----------
-    t : (N,) array
-        Uniform time grid (s).
-    q : (N, n) array
-        Measured positions (rad).
-    window : float
-        Filter window (s); rounded to an odd number of samples >= order + 3.
-    order : int
-        Polynomial order.
-
-    Returns
-    -------
-    q_s, qd, qdd : (N, n) arrays
-        Positions, velocities, accelerations; the window is centred (no phase lag) and the
-        ends are fitted by the polynomial of the first/last window (``mode="interp"``).
-
-    Notes
-    -----
-    Differentiating twice amplifies white noise of sigma by about
-    ``sigma / dt^2 * sqrt(C / w^5)`` (w the window in samples): for sigma = 1e-4 rad at
-    1 ms and a 51-sample window, roughly 0.3 rad/s^2 rms, against 100 rad/s^2 for plain
-    central differences.
-    """
-    t = np.asarray(t, float)
-    q = np.asarray(q, float)
-    dt = float(t[1] - t[0])
-    w = int(round(window / dt)) | 1
-    w = max(w, order + 3 | 1)
-    if w > q.shape[0]:
-        raise ExoIlcInputError(
-            f"trial has {q.shape[0]} samples, fewer than the derivative filter's window ({w})"
-        )
-    qs = savgol_filter(q, w, order, deriv=0, axis=0, mode="interp")
-    qd = savgol_filter(q, w, order, deriv=1, delta=dt, axis=0, mode="interp")
-    qdd = savgol_filter(q, w, order, deriv=2, delta=dt, axis=0, mode="interp")
-    return qs, qd, qdd
-
-
-@dataclass(frozen=True)
-class Identification:
-    """What one identification leaves: estimate, residual, uncertainty, excitation.
-
-    Attributes
-    ----------
-    model : pinocchio.Model
-        The nominal model with the identified inertias.
-    body_names : tuple of str
-        Names of the identified bodies (those of non-zero prior mass).
-    parameters, prior, standard_errors : (nb, 10) arrays
-        Dynamic parameters (:data:`PARAMETER_NAMES`) per identified body: estimate, prior
-        and standard error (from the Gauss-Newton covariance, prior rows included).
-    estimable : (nb, 10) bool array
-        Parameters the data determine (base-parameter pivot above the rank tolerance and
-        standard error below ``max_relative_error`` of the scale).
-    rank : int
-        Numerical rank of the scaled regressor of the residuals fitted.
-    residual_rms : float
-        RMS of the fitted acceleration residuals (rad/s^2) at the estimate.
-    relative_residual : float
-        ``residual_rms`` over the RMS of the acceleration signal they are fitted against.
-    eta : (N, n) array
-        The acceleration the identified model leaves unexplained on the last trial,
-        ``qdd - FD(q, qd, tau)`` (rad/s^2): the repeating disturbance plus the model error.
-    trials : int
-        Trials used.
-    messages : tuple of str
-        What could not be estimated, and why.
-    length_joints : tuple of str
-        Joints whose placement (the length of the segment before them) is identified.
-    length_factors, length_standard_errors : (nk,) arrays
-        Identified length factors (patient / nominal) and their standard errors.
-    length_estimable : (nk,) bool array
-    prior_relative_residual : float
-        ``relative_residual`` of the prior (nominal) model on the same rows: how much of the
-        differences between trials the identified arm explains beyond it (0 for one trial).
-    """
-
-    model: pin.Model
-    body_names: tuple[str, ...]
-    parameters: np.ndarray
-    prior: np.ndarray
-    standard_errors: np.ndarray
-    estimable: np.ndarray
-    rank: int
-    residual_rms: float
-    relative_residual: float
-    eta: np.ndarray
-    trials: int
-    messages: tuple[str, ...] = ()
-    length_joints: tuple[str, ...] = ()
-    length_factors: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    length_standard_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    length_estimable: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    prior_relative_residual: float = float("nan")
-
-    @property
-    def not_estimable(self) -> tuple[str, ...]:
-        """Names of the parameters the data do not determine.
-
-        Each is ``body.parameter`` or ``joint.log_length``.
-        """
-        inertial = tuple(
-            f"{b}.{PARAMETER_NAMES[i]}"
-            for bi, b in enumerate(self.body_names)
-            for i in range(10)
-            if not self.estimable[bi, i]
-        )
-        return inertial + tuple(
-            f"{j}.log_length"
-            for j, ok in zip(self.length_joints, self.length_estimable, strict=True)
-            if not ok
-        )
-
-    def table(self) -> list[dict]:
-        """Rows (body, parameter, prior, estimate, standard error, estimable)."""
-        rows = []
-        for bi, b in enumerate(self.body_names):
-            for i, p in enumerate(PARAMETER_NAMES):
-                rows.append(
-                    {
-                        "body": b,
-                        "parameter": p,
-                        "prior": float(self.prior[bi, i]),
-                        "estimate": float(self.parameters[bi, i]),
-                        "standard_error": float(self.standard_errors[bi, i]),
-                        "estimable": bool(self.estimable[bi, i]),
-                    }
-                )
-        return rows
 
 
 @dataclass
@@ -634,8 +428,7 @@ class PatientIdentifier:
         weak = rows(np.sqrt(self.prior_weight) * np.eye(p), self._prior_pi)
         estimable = np.zeros(p, bool)
         rank = 0
-        weak_names: list[str] = []
-        null_names: list[str] = []
+        unidentified = None
         nprior = p
         if acc_scale > 0:
             # 1) a moderate prior on everything (fast, slightly biased); 2) continuation:
@@ -670,8 +463,9 @@ class PatientIdentifier:
                 # Name a basis of the estimable combinations: QR with column pivoting.
                 _, _, piv = scipy.linalg.qr(Gs, mode="economic", pivoting=True)
                 estimable[piv[:n_good]] = True
-                weak_names = [self.parameter_names[j] for j in piv[n_good:rank]]
-                null_names = [self.parameter_names[j] for j in piv[rank:]]
+                unidentified = unidentified_parameters(
+                    Gs, piv, rank, n_good, self.parameter_names, self.rank_tolerance
+                )
                 if n_good == rank:
                     break
                 held = rows(np.sqrt(self.rho_fixed) * vt[n_good:rank], self._prior_pi)
@@ -708,24 +502,10 @@ class PatientIdentifier:
         cov_theta = sigma2 * (vt[keep].T / sv[keep] ** 2) @ vt[keep]
         se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", dpi, cov_theta, dpi), 0.0))
         se[~estimable] = np.inf
-        if acc_scale > 0 and null_names:
-            messages.append(
-                f"{len(null_names)} of {p} parameters have no effect on the dynamics of these "
-                "motions (structurally not identifiable; left to the prior and physical "
-                "consistency): " + ", ".join(null_names)
-            )
-        if acc_scale > 0 and weak_names:
-            messages.append(
-                f"the trials excite {len(weak_names)} of {p} parameters too weakly for the "
-                "noise (too short, too still or too noisy; held at the prior): "
-                + ", ".join(weak_names)
-            )
+        if acc_scale > 0 and unidentified is not None:
+            messages.extend(unidentified.messages())
         last = self._trials[-1]
-        eta = np.empty_like(last.qdd)
-        for i in range(last.t.size):
-            eta[i] = last.qdd[i] - pin.aba(
-                self._model, self._data, last.q[i], last.qd[i], last.tau[i]
-            )
+        eta = last.qdd - forward_dynamics_along(self._model, last.q, last.qd, last.tau, self._data)
         nb, ni = len(self.body_ids), self._pin
         return Identification(
             model=pin.Model(self._model),

@@ -21,7 +21,7 @@ from exo_ilc.dynamics.identification import (
     log_cholesky_from_inertia,
     zero_phase_derivatives,
 )
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.rigid_body import ArmModel, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plants import NonlinearPlant
@@ -58,27 +58,16 @@ def _trials(nominal, patient, eta=True):
 def _compare(ident_model, patient, data):
     """Max differences of tau, A(q), n(q, qd) along the trials' samples, each relative to
     the largest |value| of the patient's along the trials."""
-    dm, dp = ident_model.createData(), patient.model.createData()
-    diff = {"tau": [], "A": [], "n": []}
-    ref = {"tau": [], "A": [], "n": []}
-    for d in data:
-        for k in range(0, d.t.size, 7):
-            q, v, a = d.q[k], d.qd[k], d.qdd[k]
-            pairs = {
-                "tau": (pin.rnea(ident_model, dm, q, v, a), pin.rnea(patient.model, dp, q, v, a)),
-                "A": (
-                    np.triu(pin.crba(ident_model, dm, q)),
-                    np.triu(pin.crba(patient.model, dp, q)),
-                ),
-                "n": (
-                    pin.nonLinearEffects(ident_model, dm, q, v),
-                    pin.nonLinearEffects(patient.model, dp, q, v),
-                ),
-            }
-            for key, (x, y) in pairs.items():
-                diff[key].append(np.abs(x - y).max())
-                ref[key].append(np.abs(y).max())
-    return {key: max(diff[key]) / max(ref[key]) for key in diff}
+    q, qd, qdd = (np.vstack([getattr(d, x)[::7] for d in data]) for x in ("q", "qd", "qdd"))
+    models = (ident_model, patient.model)
+    tau = [inverse_dynamics_along(m, q, qd, qdd) for m in models]
+    n = [inverse_dynamics_along(m, q, qd, np.zeros_like(qdd)) for m in models]
+    work = [m.createData() for m in models]
+    A = [
+        np.array([np.triu(pin.crba(m, w, x)) for x in q]) for m, w in zip(models, work, strict=True)
+    ]
+    pairs = {"tau": tau, "A": A, "n": n}
+    return {key: np.abs(x - y).max() / np.abs(y).max() for key, (x, y) in pairs.items()}
 
 
 def test_log_cholesky_round_trip():

@@ -368,8 +368,10 @@ def _along(model, q, qd, x, names: tuple[str, str, str], func: str) -> tuple:
     return tuple(arrays)
 
 
-def inverse_dynamics_along(arm, q, qd, qdd, data: pin.Data | None = None) -> np.ndarray:
-    """tau(t_k) = RNEA(q_k, qd_k, qdd_k) at every sample of a trajectory (Pinocchio).
+def inverse_dynamics_along(
+    arm, q, qd, qdd, data: pin.Data | None = None, compiled: bool = False
+) -> np.ndarray:
+    """tau(t_k) = RNEA(q_k, qd_k, qdd_k) at every sample of a trajectory.
 
     Parameters
     ----------
@@ -378,6 +380,11 @@ def inverse_dynamics_along(arm, q, qd, qdd, data: pin.Data | None = None) -> np.
         Positions (rad), velocities (rad/s) and accelerations (rad/s^2), one row a sample.
     data : pinocchio.Data, optional
         A workspace of the model; default a new one.
+    compiled : bool
+        False (default): Pinocchio's RNEA per sample. True: the compiled kernel over all
+        samples at once, in parallel over the cores from 256 samples
+        (:func:`~exo_ilc.dynamics.compiled.generic.inverse_dynamics_batch`; it agrees with
+        Pinocchio to about 1e-14 relative, not bit for bit).
 
     Returns
     -------
@@ -394,6 +401,10 @@ def inverse_dynamics_along(arm, q, qd, qdd, data: pin.Data | None = None) -> np.
     """
     model = getattr(arm, "model", arm)
     q, qd, qdd = _along(model, q, qd, qdd, ("q", "qd", "qdd"), "inverse_dynamics_along")
+    if compiled:
+        from exo_ilc.dynamics.compiled import inverse_dynamics_batch, pack_model
+
+        return inverse_dynamics_batch(pack_model(model), q, qd, qdd)
     data = model.createData() if data is None else data
     tau = np.empty_like(q)
     rnea = pin.rnea

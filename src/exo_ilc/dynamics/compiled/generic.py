@@ -37,6 +37,7 @@ from exo_ilc.dynamics.compiled.threads import spread
 __all__ = [
     "PARALLEL_MIN_STATES",
     "inverse_dynamics",
+    "inverse_dynamics_batch",
     "forward_dynamics",
     "mass_matrix",
     "terms",
@@ -377,6 +378,40 @@ def inverse_dynamics(packed, q, qd, qdd, gravity: bool = True) -> np.ndarray:
     n = F.shape[0]
     tau = np.empty(n)
     _rnea_state(F, G, _vec(q, n), _vec(qd, n), _vec(qdd, n), 1.0 if gravity else 0.0, tau)
+    return tau
+
+
+@njit(cache=True, nogil=True)
+def _rnea_range(F, G, q, qd, qdd, tau, start, step):
+    n = F.shape[0]
+    K = np.empty((n, _KCOL))
+    for s in range(start, q.shape[0], step):
+        _kinematics(F, q[s], K)
+        _rnea(F, G, K, qd[s], qdd[s], 1.0, tau[s])
+
+
+def inverse_dynamics_batch(packed, q, qd, qdd) -> np.ndarray:
+    """tau = A(q) qdd + c(q, qd) + g(q) (RNEA) of B states, in parallel from 256 states.
+
+    Parameters
+    ----------
+    packed : (F, G)
+        From :func:`~exo_ilc.dynamics.compiled.packing.pack_model`.
+    q, qd, qdd : (B, n) array_like
+        Joint positions, velocities and accelerations, one row a state.
+
+    Returns
+    -------
+    (B, n) array
+    """
+    F, G = (np.ascontiguousarray(x, dtype=float) for x in packed)
+    n = F.shape[0]
+    q, qd, qdd = (
+        np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, n)) for x in (q, qd, qdd)
+    )
+    tau = np.empty(q.shape)
+    B = q.shape[0]
+    spread(_rnea_range, (F, G, q, qd, qdd, tau), B, B >= PARALLEL_MIN_STATES)
     return tau
 
 

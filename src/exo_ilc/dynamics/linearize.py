@@ -1,6 +1,6 @@
 """The sampled closed loop of one trial, linearized along a trajectory: an LTV model.
 
-One sample of the real loop (what :class:`~exo_ilc.sim.plants.NonlinearPlant` integrates):
+One sample of the real loop (what :class:`~exo_ilc.sim.nonlinear.NonlinearPlant` integrates):
 the outer-loop input ``u_k = u_ff[k] + Kp (q_d[k] - q_k) + Kv (qd_d[k] - qd_k)`` is held over
 ``[t_k, t_k+1)`` (zero-order hold); at every stage of one fixed-step RK4 step the
 computed-torque inner loop of eq. (9), ``tau = A_c(q) u_k + n_c(q, qd)`` (the controller's

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from exo_ilc.dynamics.compiled.cache import STAMP
 from exo_ilc.dynamics.compiled.packing import AX as _AX
 from exo_ilc.dynamics.compiled.packing import IC as _IC
 from exo_ilc.dynamics.compiled.packing import LEV as _LEV
@@ -308,46 +309,108 @@ def _solve(M, rhs, out):
 
 
 # --------------------------------------------------------------------- single-state API
-@njit(cache=True)
-def _rnea_state(F, G, q, qd, qdd, gravity, tau):
-    n = F.shape[0]
-    K = np.empty((n, _KCOL))
-    _kinematics(F, q, K)
-    _rnea(F, G, K, qd, qdd, gravity, tau)
+def _cached_kernels(stamp):
+    """The cached entry points of this module, closing over the package's source stamp."""
+
+    @njit(cache=True)
+    def rnea_state(F, G, q, qd, qdd, gravity, tau):
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        n = F.shape[0]
+        K = np.empty((n, _KCOL))
+        _kinematics(F, q, K)
+        _rnea(F, G, K, qd, qdd, gravity, tau)
+
+    @njit(cache=True)
+    def aba_state(F, G, q, qd, tau, qdd):
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        n = F.shape[0]
+        K = np.empty((n, _KCOL))
+        T = np.empty((n, 9))
+        M = np.empty((n, n))
+        b = np.empty(n)
+        z = np.zeros(n)
+        _kinematics(F, q, K)
+        _rnea(F, G, K, qd, z, 1.0, b)
+        _mass(F, K, T, M)
+        for j in range(n):
+            b[j] = tau[j] - b[j]
+        _solve(M, b, qdd)
+
+    @njit(cache=True)
+    def terms_one(F, G, q, qd, M, c, g, K, T, z):
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        _kinematics(F, q, K)
+        _mass(F, K, T, M)
+        _rnea(F, G, K, z, z, 1.0, g)
+        _rnea(F, G, K, qd, z, 0.0, c)
+
+    @njit(cache=True, nogil=True)
+    def terms_range(F, G, q, qd, M, c, g, start, step):
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        B, n = q.shape
+        K = np.empty((n, _KCOL))
+        T = np.empty((n, 9))
+        z = np.zeros(n)
+        for s in range(start, B, step):
+            _terms_one(F, G, q[s], qd[s], M[s], c[s], g[s], K, T, z)
+
+    @njit(cache=True, nogil=True)
+    def rnea_range(F, G, q, qd, qdd, tau, start, step):
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        n = F.shape[0]
+        K = np.empty((n, _KCOL))
+        for s in range(start, q.shape[0], step):
+            _kinematics(F, q[s], K)
+            _rnea(F, G, K, qd[s], qdd[s], 1.0, tau[s])
+
+    @njit(cache=True)
+    def stage(Fn, Gn, Fp, Gp, shared, Kn, Kp, T, M, q, qd, u, lim, TP, ETA, k, v, b, a, sat):
+        """One evaluation of the closed loop's right-hand side at (q, qd) with u held.
+
+        v <- clip(A_nom(q) u + n_nom(q, qd)) (the robot's torque, eq. 9: one Newton-Euler pass
+        with qdd = u, no inertia matrix); sat[j] <- whether joint j was clipped;
+        a <- ABA_patient(q, qd, v + TP[k]) + ETA[k], computed as
+        ``u + A_pat^-1 (v + TP[k] - RNEA_pat(q, qd, u)) + ETA[k]`` (the same quantity) so that
+        the patient's Newton-Euler pass runs on the nominal's motion. ``lim[0] < 0`` means no
+        clipping. ``shared``: both models have the same geometry and gravity (only inertias
+        differ), so the patient's kinematics and motion pass are the nominal's and only its
+        force pass and world inertias are computed.
+        """
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        n = Fn.shape[0]
+        _kinematics(Fn, q, Kn)
+        _motion(Fn, Gn, Kn, qd, u, 1.0)
+        _forces(Fn, Kn, v)
+        for j in range(n):
+            x = v[j]
+            if lim[0] >= 0.0:
+                if x > lim[j]:
+                    v[j] = lim[j]
+                elif x < -lim[j]:
+                    v[j] = -lim[j]
+            sat[j] = v[j] != x
+        if shared:
+            for i in range(n):
+                for c in range(_J):
+                    Kp[i, c] = Kn[i, c]
+                for c in range(_W, _F):
+                    Kp[i, c] = Kn[i, c]
+                _world_inertia(Fp, Kp, i)
+        else:
+            _kinematics(Fp, q, Kp)
+            _motion(Fp, Gp, Kp, qd, u, 1.0)
+        _forces(Fp, Kp, b)
+        _mass(Fp, Kp, T, M)
+        for j in range(n):
+            b[j] = v[j] + TP[k, j] - b[j]
+        _solve(M, b, a)
+        for j in range(n):
+            a[j] += u[j] + ETA[k, j]
+
+    return rnea_state, aba_state, terms_one, terms_range, rnea_range, stage
 
 
-@njit(cache=True)
-def _aba_state(F, G, q, qd, tau, qdd):
-    n = F.shape[0]
-    K = np.empty((n, _KCOL))
-    T = np.empty((n, 9))
-    M = np.empty((n, n))
-    b = np.empty(n)
-    z = np.zeros(n)
-    _kinematics(F, q, K)
-    _rnea(F, G, K, qd, z, 1.0, b)
-    _mass(F, K, T, M)
-    for j in range(n):
-        b[j] = tau[j] - b[j]
-    _solve(M, b, qdd)
-
-
-@njit(cache=True)
-def _terms_one(F, G, q, qd, M, c, g, K, T, z):
-    _kinematics(F, q, K)
-    _mass(F, K, T, M)
-    _rnea(F, G, K, z, z, 1.0, g)
-    _rnea(F, G, K, qd, z, 0.0, c)
-
-
-@njit(cache=True, nogil=True)
-def _terms_range(F, G, q, qd, M, c, g, start, step):
-    B, n = q.shape
-    K = np.empty((n, _KCOL))
-    T = np.empty((n, 9))
-    z = np.zeros(n)
-    for s in range(start, B, step):
-        _terms_one(F, G, q[s], qd[s], M[s], c[s], g[s], K, T, z)
+_rnea_state, _aba_state, _terms_one, _terms_range, _rnea_range, _stage = _cached_kernels(STAMP)
 
 
 #: Below this many states :func:`terms_batch` runs in the calling thread (starting the
@@ -379,15 +442,6 @@ def inverse_dynamics(packed, q, qd, qdd, gravity: bool = True) -> np.ndarray:
     tau = np.empty(n)
     _rnea_state(F, G, _vec(q, n), _vec(qd, n), _vec(qdd, n), 1.0 if gravity else 0.0, tau)
     return tau
-
-
-@njit(cache=True, nogil=True)
-def _rnea_range(F, G, q, qd, qdd, tau, start, step):
-    n = F.shape[0]
-    K = np.empty((n, _KCOL))
-    for s in range(start, q.shape[0], step):
-        _kinematics(F, q[s], K)
-        _rnea(F, G, K, qd[s], qdd[s], 1.0, tau[s])
 
 
 def inverse_dynamics_batch(packed, q, qd, qdd) -> np.ndarray:
@@ -490,50 +544,6 @@ def mass_matrix(packed, q) -> np.ndarray:
         Joint positions.
     """
     return terms(packed, q, np.zeros_like(np.asarray(q, dtype=float)))[0]
-
-
-@njit(cache=True)
-def _stage(Fn, Gn, Fp, Gp, shared, Kn, Kp, T, M, q, qd, u, lim, TP, ETA, k, v, b, a, sat):
-    """One evaluation of the closed loop's right-hand side at (q, qd) with u held.
-
-    v <- clip(A_nom(q) u + n_nom(q, qd)) (the robot's torque, eq. 9: one Newton-Euler pass
-    with qdd = u, no inertia matrix); sat[j] <- whether joint j was clipped;
-    a <- ABA_patient(q, qd, v + TP[k]) + ETA[k], computed as
-    ``u + A_pat^-1 (v + TP[k] - RNEA_pat(q, qd, u)) + ETA[k]`` (the same quantity) so that
-    the patient's Newton-Euler pass runs on the nominal's motion. ``lim[0] < 0`` means no
-    clipping. ``shared``: both models have the same geometry and gravity (only inertias
-    differ), so the patient's kinematics and motion pass are the nominal's and only its
-    force pass and world inertias are computed.
-    """
-    n = Fn.shape[0]
-    _kinematics(Fn, q, Kn)
-    _motion(Fn, Gn, Kn, qd, u, 1.0)
-    _forces(Fn, Kn, v)
-    for j in range(n):
-        x = v[j]
-        if lim[0] >= 0.0:
-            if x > lim[j]:
-                v[j] = lim[j]
-            elif x < -lim[j]:
-                v[j] = -lim[j]
-        sat[j] = v[j] != x
-    if shared:
-        for i in range(n):
-            for c in range(_J):
-                Kp[i, c] = Kn[i, c]
-            for c in range(_W, _F):
-                Kp[i, c] = Kn[i, c]
-            _world_inertia(Fp, Kp, i)
-    else:
-        _kinematics(Fp, q, Kp)
-        _motion(Fp, Gp, Kp, qd, u, 1.0)
-    _forces(Fp, Kp, b)
-    _mass(Fp, Kp, T, M)
-    for j in range(n):
-        b[j] = v[j] + TP[k, j] - b[j]
-    _solve(M, b, a)
-    for j in range(n):
-        a[j] += u[j] + ETA[k, j]
 
 
 @njit(cache=True, inline="always")

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from exo_ilc.dynamics.compiled.cache import STAMP
 from exo_ilc.dynamics.compiled.generic import stage as generic_stage
 from exo_ilc.dynamics.compiled.generic import workspace as generic_workspace
 from exo_ilc.dynamics.compiled.packing import is_serial_3r, same_geometry
@@ -107,41 +108,50 @@ def _buffers(n):
     )  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
-def _trials_fast(
-    Fn, Gn, Fp, Gp, shared, W, kp, kv, eta, tau_p, lim, q0, qd0, h, max_q, max_qd,
-    Q, QD, QDD, U, V, S, bad, nsat, start, step,
-):  # fmt: skip
-    """Trials start, start + step, ... of a batch, 3-R fast path (Fn, Fp from :func:`pack3`).
+def _cached_kernels(stamp):
+    """The cached trial kernels, closing over the package's source stamp."""
 
-    The GIL is released: threads share the batch. Per trial ``bad[s]`` is -1 or the first
-    sample out of bounds / non-finite, ``nsat[s]`` the samples with a clipped torque.
-    """
-    buf = _buffers(W.shape[2])
-    ws = (0.0,)
-    for s in range(start, W.shape[0], step):
-        bad[s], nsat[s] = _rk4(
-            serial3r_stage, (Fn[s], Gn[s], Fp[s], Gp[s], shared[s]), ws, W[s], kp[s], kv[s], eta[s],
-            tau_p[s], lim[s], q0[s], qd0[s], h, max_q, max_qd,
-            (Q[s], QD[s], QDD[s], U[s], V[s], S[s]), buf,
-        )  # fmt: skip
+    @njit(cache=True, nogil=True)
+    def trials_fast(
+        Fn, Gn, Fp, Gp, shared, W, kp, kv, eta, tau_p, lim, q0, qd0, h, max_q, max_qd,
+        Q, QD, QDD, U, V, S, bad, nsat, start, step,
+    ):  # fmt: skip
+        """Trials start, start + step, ... of a batch, 3-R fast path (Fn, Fp from :func:`pack3`).
+
+        The GIL is released: threads share the batch. Per trial ``bad[s]`` is -1 or the first
+        sample out of bounds / non-finite, ``nsat[s]`` the samples with a clipped torque.
+        """
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        buf = _buffers(W.shape[2])
+        ws = (0.0,)
+        for s in range(start, W.shape[0], step):
+            bad[s], nsat[s] = _rk4(
+                serial3r_stage, (Fn[s], Gn[s], Fp[s], Gp[s], shared[s]), ws, W[s], kp[s], kv[s],
+                eta[s], tau_p[s], lim[s], q0[s], qd0[s], h, max_q, max_qd,
+                (Q[s], QD[s], QDD[s], U[s], V[s], S[s]), buf,
+            )  # fmt: skip
+
+    @njit(cache=True, nogil=True)
+    def trials_generic(
+        Fn, Gn, Fp, Gp, shared, W, kp, kv, eta, tau_p, lim, q0, qd0, h, max_q, max_qd,
+        Q, QD, QDD, U, V, S, bad, nsat, start, step,
+    ):  # fmt: skip
+        """As :func:`_trials_fast` with the generic kernels (any chain, packed models)."""
+        _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
+        n = W.shape[2]
+        buf = _buffers(n)
+        ws = generic_workspace(n)
+        for s in range(start, W.shape[0], step):
+            bad[s], nsat[s] = _rk4(
+                generic_stage, (Fn[s], Gn[s], Fp[s], Gp[s], shared[s]), ws, W[s], kp[s], kv[s],
+                eta[s], tau_p[s], lim[s], q0[s], qd0[s], h, max_q, max_qd,
+                (Q[s], QD[s], QDD[s], U[s], V[s], S[s]), buf,
+            )  # fmt: skip
+
+    return trials_fast, trials_generic
 
 
-@njit(cache=True, nogil=True)
-def _trials_generic(
-    Fn, Gn, Fp, Gp, shared, W, kp, kv, eta, tau_p, lim, q0, qd0, h, max_q, max_qd,
-    Q, QD, QDD, U, V, S, bad, nsat, start, step,
-):  # fmt: skip
-    """As :func:`_trials_fast` with the generic kernels (any chain, packed models)."""
-    n = W.shape[2]
-    buf = _buffers(n)
-    ws = generic_workspace(n)
-    for s in range(start, W.shape[0], step):
-        bad[s], nsat[s] = _rk4(
-            generic_stage, (Fn[s], Gn[s], Fp[s], Gp[s], shared[s]), ws, W[s], kp[s], kv[s], eta[s],
-            tau_p[s], lim[s], q0[s], qd0[s], h, max_q, max_qd,
-            (Q[s], QD[s], QDD[s], U[s], V[s], S[s]), buf,
-        )  # fmt: skip
+_trials_fast, _trials_generic = _cached_kernels(STAMP)
 
 
 _PACK3_CACHE: dict = {}

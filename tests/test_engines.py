@@ -266,19 +266,22 @@ class TestBatchedTrials(EngineContract):
 
     tolerance = dict.fromkeys(OUTPUTS, 0.0)
 
-    @pytest.fixture(params=["kernel", "plant"])
+    @pytest.fixture(params=["kernel", "kernel_generic", "plant"])
     def case(self, request, trials):
         self.trials = trials
         return request.param
 
     def pair(self, case):
         names = ["paper_clipped", "paper_mass_clipped", "paper_length_clipped"]
+        if case == "kernel_generic":  # UR5: the generic kernels, a patient like the nominal
+            names = ["ur5_clipped", "ur5", "ur5_clipped"]
         nominal, _, w, kp, kv, eta, _, limit, q0, qd0, dt = self.trials[names[0]]
-        patients = [self.trials[c][1] for c in names]
+        patients = [self.trials[c][1] for c in names[:2]] + [nominal]
         tau_p = np.stack([self.trials[c][6] for c in names])
         W = np.stack([self.trials[c][2] for c in names])
-        tau_p[0, 600:, 2] += 50.0  # the first trial leaves its bound; the others go on
-        if case == "kernel":
+        half = W.shape[1] // 2
+        tau_p[0, half:, -1] += 1e3  # the first trial leaves its bound; the others go on
+        if case.startswith("kernel"):
             batch = compiled.trial_batch(
                 compiled.stack_models([compiled.pack_model(nominal)] * 3),
                 compiled.stack_models([compiled.pack_model(p) for p in patients]),
@@ -299,10 +302,10 @@ class TestBatchedTrials(EngineContract):
                     dt,
                     20.0,
                     200.0,
-                )
+                )  # fmt: skip
                 for b, p in enumerate(patients)
             ]
-            assert batch[6][0] > 600 and list(batch[6][1:]) == [-1, -1]
+            assert batch[6][0] > half and list(batch[6][1:]) == [-1, -1]
             return _named(batch), _named([np.stack(x) for x in zip(*ones, strict=True)])
         s = load_scenario()
         s.config["run"]["duration"] = 1.0

@@ -15,12 +15,13 @@ from exo_ilc.arm import paper_arm
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.disturbance import PAPER_DISTURBANCE
 from exo_ilc.dynamics.identification import (
+    PARAMETER_NAMES,
     PatientIdentifier,
     inertia_from_log_cholesky,
     log_cholesky_from_inertia,
     zero_phase_derivatives,
 )
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.rigid_body import ArmModel, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plants import NonlinearPlant
@@ -57,27 +58,16 @@ def _trials(nominal, patient, eta=True):
 def _compare(ident_model, patient, data):
     """Max differences of tau, A(q), n(q, qd) along the trials' samples, each relative to
     the largest |value| of the patient's along the trials."""
-    dm, dp = ident_model.createData(), patient.model.createData()
-    diff = {"tau": [], "A": [], "n": []}
-    ref = {"tau": [], "A": [], "n": []}
-    for d in data:
-        for k in range(0, d.t.size, 7):
-            q, v, a = d.q[k], d.qd[k], d.qdd[k]
-            pairs = {
-                "tau": (pin.rnea(ident_model, dm, q, v, a), pin.rnea(patient.model, dp, q, v, a)),
-                "A": (
-                    np.triu(pin.crba(ident_model, dm, q)),
-                    np.triu(pin.crba(patient.model, dp, q)),
-                ),
-                "n": (
-                    pin.nonLinearEffects(ident_model, dm, q, v),
-                    pin.nonLinearEffects(patient.model, dp, q, v),
-                ),
-            }
-            for key, (x, y) in pairs.items():
-                diff[key].append(np.abs(x - y).max())
-                ref[key].append(np.abs(y).max())
-    return {key: max(diff[key]) / max(ref[key]) for key in diff}
+    q, qd, qdd = (np.vstack([getattr(d, x)[::7] for d in data]) for x in ("q", "qd", "qdd"))
+    models = (ident_model, patient.model)
+    tau = [inverse_dynamics_along(m, q, qd, qdd) for m in models]
+    n = [inverse_dynamics_along(m, q, qd, np.zeros_like(qdd)) for m in models]
+    work = [m.createData() for m in models]
+    A = [
+        np.array([np.triu(pin.crba(m, w, x)) for x in q]) for m, w in zip(models, work, strict=True)
+    ]
+    pairs = {"tau": tau, "A": A, "n": n}
+    return {key: np.abs(x - y).max() / np.abs(y).max() for key, (x, y) in pairs.items()}
 
 
 def test_log_cholesky_round_trip():
@@ -111,6 +101,47 @@ def test_noise_free_trials_identify_the_patient_despite_eta(arms, which):
     # the upper arm turns about a fixed point: its mass alone has no effect on the dynamics
     assert "shoulder_flexion.m" in est.not_estimable
     assert est.relative_residual < 1e-5
+
+
+def _named_in(messages, phrase: str) -> list[str]:
+    """The parameters listed by the message containing ``phrase`` (none: [])."""
+    found = [m for m in messages if phrase in m]
+    assert len(found) <= 1, found
+    return found[0].rsplit(": ", 1)[1].split(", ") if found else []
+
+
+def test_messages_tell_parameters_without_effect_from_dependent_ones(arms):
+    """'No effect' names only parameters whose column of Pinocchio's joint-torque regressor
+    is zero along the trials; the other parameters beyond the identifiable basis are named
+    not separately identifiable (their columns are not zero)."""
+    nominal, patients = arms
+    ident = PatientIdentifier(nominal, stride=10)
+    data = _trials(nominal, patients["mass"])
+    for d in data:
+        ident.add_trial(d.t, d.q, d.tau, d.qd, d.qdd)
+    est = ident.estimate()
+    no_effect = _named_in(est.messages, "have no effect")
+    dependent = _named_in(est.messages, "not separately identifiable")
+    assert no_effect == ["shoulder_flexion.m"]
+    assert dependent and not set(dependent) & set(no_effect)
+    assert set(no_effect + dependent) <= set(est.not_estimable)
+    model = nominal.model
+    work = model.createData()
+    Y = np.vstack(
+        [
+            pin.computeJointTorqueRegressor(model, work, d.q[k], d.qd[k], d.qdd[k])
+            for d in data
+            for k in range(0, d.t.size, 10)
+        ]
+    )
+    column = {
+        f"{model.names[j]}.{p}": float(np.linalg.norm(Y[:, 10 * (j - 1) + i]))
+        for j in range(1, model.njoints)
+        for i, p in enumerate(PARAMETER_NAMES)
+    }
+    largest = max(column.values())
+    assert all(column[name] <= 1e-12 * largest for name in no_effect)
+    assert all(column[name] > 1e-3 * largest for name in dependent), dependent
 
 
 def test_noisy_positions_identify_the_patient_within_two_percent(arms):

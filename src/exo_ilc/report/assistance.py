@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 
 from exo_ilc.control.assist import DEFAULT_BAND
 from exo_ilc.io import atomic_write_bytes
-from exo_ilc.report.figures import save_figure
+from exo_ilc.report.figures import ReportFigure, integer_ticks, save_figure
 from exo_ilc.sim.learning import LearningRun
 
 __all__ = [
@@ -118,7 +118,7 @@ def fig_assistance(runs: dict, scenario: str, band: float = DEFAULT_BAND) -> Fig
     band : float
         The acceptable error (rad), drawn on the error panel.
     """
-    fig = Figure(figsize=(8.5, 6.4), layout="constrained")
+    fig = ReportFigure(figsize=(8.5, 6.4), layout="constrained")
     ax_share, ax_err = fig.subplots(2, 1, sharex=True)
     styles = ["-", "--", ":", "-."]
     for i, (law, run) in enumerate(runs.items()):
@@ -140,6 +140,7 @@ def fig_assistance(runs: dict, scenario: str, band: float = DEFAULT_BAND) -> Fig
         ax.grid(True, which="both", alpha=0.3)
     ax_share.legend(fontsize="x-small", ncol=2)
     ax_err.legend(fontsize="x-small", ncol=2)
+    integer_ticks(ax_err)
     return fig
 
 

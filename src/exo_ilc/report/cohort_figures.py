@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from exo_ilc.report.figures import ReportFigure, integer_ticks
 from exo_ilc.sim.cohort import trials_to_tolerance
 
 __all__ = ["fig_cohort_cdf", "fig_cohort_mismatch"]
@@ -30,7 +31,7 @@ def fig_cohort_cdf(rows: Sequence[dict], laws: Sequence[str], iterations: int) -
         K, the right end of the axis (patients that never reach the tolerance keep the curve
         below 1).
     """
-    fig = Figure(figsize=(7.5, 4.5), layout="constrained")
+    fig = ReportFigure(figsize=(7.5, 4.5), layout="constrained")
     ax = fig.subplots()
     k = np.arange(0, iterations + 1)
     styles = ["-", "--", ":", "-."]
@@ -47,6 +48,7 @@ def fig_cohort_cdf(rows: Sequence[dict], laws: Sequence[str], iterations: int) -
     ax.set_title("Cohort: cumulative distribution of trials to tolerance")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right", fontsize="small")
+    integer_ticks(ax)
     return fig
 
 
@@ -64,7 +66,7 @@ def fig_cohort_mismatch(rows: Sequence[dict], laws: Sequence[str], tolerance: fl
     tolerance : float
         Drawn as a horizontal line (rad).
     """
-    fig = Figure(figsize=(9.0, 4.5), layout="constrained")
+    fig = ReportFigure(figsize=(9.0, 4.5), layout="constrained")
     ax = fig.subplots()
     markers = "os^vDx+*<>p"
     for i, law in enumerate(laws):

@@ -1,7 +1,9 @@
 """The paper's figures 6-9 for a learning run (matplotlib, no global backend).
 
-Every function returns a :class:`matplotlib.figure.Figure`; in Jupyter it displays inline,
-and :func:`save_figure` writes it as PNG and SVG atomically.
+Every function returns a :class:`ReportFigure`, a :class:`matplotlib.figure.Figure` that
+IPython shows as a PNG image whether or not pyplot or an inline backend was ever loaded (a
+bare ``Figure`` shows only its ``<Figure size ...>`` text there); :func:`save_figure` writes
+it as PNG and SVG atomically. Iteration axes carry integer ticks only.
 """
 
 from __future__ import annotations
@@ -11,11 +13,14 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from exo_ilc.io import atomic_write_bytes
 from exo_ilc.sim.learning import LearningRun
 
 __all__ = [
+    "ReportFigure",
+    "integer_ticks",
     "fig6_gains",
     "fig7_max_error",
     "fig8_tracking",
@@ -25,6 +30,47 @@ __all__ = [
 ]
 
 _JOINTS = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
+
+
+class ReportFigure(Figure):
+    """A matplotlib figure that IPython displays as a PNG image.
+
+    Notes
+    -----
+    IPython looks for ``_repr_png_`` when no formatter is registered for the figure's type,
+    which is the case until pyplot (and with it the inline backend) is imported. A formatter
+    that is registered takes precedence, so a figure is never shown twice.
+    """
+
+    def set(self, **kwargs):
+        """Set several figure properties at once, as matplotlib's ``Artist.set`` does.
+
+        Defined here so that matplotlib does not generate a copy of its docstring for this
+        class; the properties are validated by ``Artist.set`` as for any figure.
+
+        Parameters
+        ----------
+        **kwargs
+            Property names and values (``facecolor=...``, ``size_inches=...``).
+        """
+        return super().set(**kwargs)
+
+    def _repr_png_(self) -> bytes:
+        """The figure as PNG bytes (at its own dpi), for IPython's display."""
+        buf = io.BytesIO()
+        self.savefig(buf, format="png")
+        return buf.getvalue()
+
+
+def integer_ticks(ax) -> None:
+    """Put integer ticks only on the x axis of ``ax`` (iterations, trials).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes whose x axis counts iterations.
+    """
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def _joint_label(j: int) -> str:
@@ -45,7 +91,7 @@ def fig6_gains(run: LearningRun) -> Figure:
     """
     rec, k = run.records, _iterations(run)
     n = rec["M"].shape[1]
-    fig = Figure(figsize=(7.5, 2.4 * n), layout="constrained")
+    fig = ReportFigure(figsize=(7.5, 2.4 * n), layout="constrained")
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     for j, ax in enumerate(axes):
         ax.semilogy(k, rec["abs_error_sum"][:, j], "k-", label="|se_k| (rad s)")
@@ -57,6 +103,7 @@ def fig6_gains(run: LearningRun) -> Figure:
     axes[0].legend(loc="upper right", fontsize="small", ncol=2)
     axes[0].set_title(f"Fig. 6 - M_k and |se_k| per iteration ({run.plant} plant)")
     axes[-1].set_xlabel("iteration k")
+    integer_ticks(axes[-1])
     return fig
 
 
@@ -71,7 +118,7 @@ def fig7_max_error(run: LearningRun, tolerance: float | None = None) -> Figure:
         Tolerance line (rad); none drawn when None.
     """
     err, k = run.records["max_abs_error"], _iterations(run)
-    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    fig = ReportFigure(figsize=(7.5, 4.2), layout="constrained")
     ax = fig.subplots()
     for j in range(err.shape[1]):
         ax.semilogy(k, err[:, j], marker=".", ms=3, label=_joint_label(j))
@@ -82,6 +129,7 @@ def fig7_max_error(run: LearningRun, tolerance: float | None = None) -> Figure:
     ax.set_title(f"Fig. 7 - maximum error per iteration ({run.plant} plant)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    integer_ticks(ax)
     return fig
 
 
@@ -99,7 +147,7 @@ def fig8_tracking(run: LearningRun) -> Figure:
         A finished learning run.
     """
     k, data = _last(run)
-    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    fig = ReportFigure(figsize=(7.5, 4.2), layout="constrained")
     ax = fig.subplots()
     for j in range(data.n):
         ax.plot(data.t, data.q_ref[:, j], f"C{j}-", label=f"q_d{j + 1}")
@@ -121,7 +169,7 @@ def fig9_errors(run: LearningRun) -> Figure:
         A finished learning run.
     """
     k, data = _last(run)
-    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    fig = ReportFigure(figsize=(7.5, 4.2), layout="constrained")
     ax = fig.subplots()
     for j in range(data.n):
         ax.plot(data.t, data.e[:, j], f"C{j}-", label=f"e_{j + 1}")
@@ -164,7 +212,7 @@ def fig_compare(runs: dict, scenario: str, tolerance: float | None = None) -> Fi
     scenario : str
     tolerance : float, optional
     """
-    fig = Figure(figsize=(8.5, 4.8), layout="constrained")
+    fig = ReportFigure(figsize=(8.5, 4.8), layout="constrained")
     ax = fig.subplots()
     styles = ["-", "--", ":", "-."]
     for i, (law, run) in enumerate(runs.items()):
@@ -180,4 +228,5 @@ def fig_compare(runs: dict, scenario: str, tolerance: float | None = None) -> Fi
     ax.set_title(f"Laws compared - scenario {scenario}")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="x-small", ncol=2)
+    integer_ticks(ax)
     return fig

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -23,6 +25,7 @@ from exo_ilc.viz.scene import PlaybackData, build_playback
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+NODE = shutil.which("node") or shutil.which("nodejs")
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +65,41 @@ def test_bad_playback_requests(run_dir, tmp_path):
         build_playback(PlaybackData.from_run_dir(run_dir), speed=0.0)
 
 
-def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
+def _cue_text(playback, animator: dict) -> str:
+    """Text of the iteration cue, the page's script run in node with meshcat's animator stubbed.
+
+    ``animator`` holds what the cue reads of ``viewer.animator``: meshcat's state at one
+    moment of the animation (its clock ``time``, ``playing``, and its ``actions``).
+    """
+    script = playback.overlay().split("<script>", 1)[1].split("</script>", 1)[0]
+    js = (
+        "const vm = require('vm'); const cue = {innerHTML: ''};"
+        "const ctx = {document: {getElementById: () => cue}, setInterval: () => 0,"
+        f" viewer: {{animator: {json.dumps(animator)}}}}};"
+        f"vm.runInNewContext({json.dumps(script)}, ctx); process.stdout.write(cue.innerHTML);"
+    )
+    out = subprocess.run([NODE, "-e", js], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", out.stdout))
+
+
+@pytest.mark.skipif(NODE is None, reason="needs node to run the page's cue script")
+def test_cue_names_the_pose_shown_while_playing_and_after_the_end(run_dir):
+    pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=2.0, fps=20)
+    # When the animation ends, meshcat pauses, resets its actions to time 0 and leaves the
+    # arm at the last frame; its animator keeps the last frame's time.
+    last = pb.duration - 1 / 20
+    text = _cue_text(pb, {"time": last, "playing": False, "actions": [{"time": 0.0}]})
+    assert "iteration 3 t = 5.0 s" in text, text
+    # 1 s of animation into the second iteration, at double speed: 2 s into the trial.
+    now = pb.segment + 1.0
+    text = _cue_text(pb, {"time": now, "playing": True, "actions": [{"time": now}]})
+    assert "iteration 3 t = 2.0 s" in text, text
+    text = _cue_text(pb, {"time": 0.5, "playing": True, "actions": [{"time": 0.5}]})
+    assert "iteration 1 t = 1.0 s" in text, text
+
+
+def _chromium(html: Path, budget_ms: int, *extra: str) -> subprocess.CompletedProcess:
     profile = tempfile.mkdtemp()
     cmd = [
         CHROMIUM,
@@ -77,11 +114,17 @@ def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
         f"--user-data-dir={profile}",
         "--window-size=800,600",
         f"--virtual-time-budget={budget_ms}",
-        f"--screenshot={out}",
+        *extra,
         html.resolve().as_uri(),
     ]
-    subprocess.run(cmd, capture_output=True, timeout=120, check=False)
-    shutil.rmtree(profile, ignore_errors=True)
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
+    _chromium(html, budget_ms, f"--screenshot={out}")
     assert out.is_file(), "chromium wrote no screenshot"
     return np.asarray(Image.open(out).convert("RGB")).astype(int)
 
@@ -111,6 +154,21 @@ def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
     # The arm moved: its pixels changed place between the two times.
     moved = (arm_early ^ arm_late).sum()
     assert moved > 200, f"only {moved} arm pixels changed: the animation does not move"
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None and os.environ.get("CI") != "true",
+    reason="no chromium: install it with `apt-get install chromium` to run the browser test",
+)
+def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_path):
+    assert CHROMIUM is not None, "CI must have chromium (.ci/run installs it)"
+    pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=4.0, fps=10)
+    html = pb.write_html(tmp_path / "fast.html")
+    dom = _chromium(html, int(pb.duration * 1000) + 2500, "--dump-dom").stdout
+    cue = re.search(r'<div id="exo-ilc-cue"[^>]*>(.*?)</div>', dom, re.S)
+    assert cue, "no cue in the page"
+    text = re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", cue.group(1)))
+    assert "iteration 3 t = 5.0 s" in text, text
 
 
 def _listening_addresses(pid: int) -> set[str]:

@@ -218,6 +218,13 @@ class Playback:
     duration : float
         Length of the animation (s of wall-clock time at the chosen speed).
     iterations : list of int
+    segment : float
+        Animation time (s) given to one iteration.
+    plant : str
+    trial_duration : float
+        Length of one trial (s): the trial time of the last frame of a segment.
+    fps : int
+        Animation frames per second.
     """
 
     window: RecordingWindow
@@ -226,30 +233,42 @@ class Playback:
     iterations: list
     segment: float = 0.0
     plant: str = ""
+    trial_duration: float = 0.0
+    fps: int = 30
 
     def overlay(self) -> str:
-        """HTML/JS showing which iteration plays, read from meshcat's animation clock."""
+        """HTML/JS naming the iteration and trial time of the pose shown.
+
+        The time is meshcat's ``viewer.animator.time``: the animation clock while playing,
+        the scrubber's value when scrubbed, and the last frame's time once the animation has
+        ended (meshcat then resets its actions to 0 but leaves the arm at the last pose).
+        Frame ``f`` of a segment shows the trial at ``f / (frames - 1)`` of its duration.
+        """
         legend = [
             {"k": k, "color": f"#{_PATH_COLORS[n % len(_PATH_COLORS)]:06x}"}
             for n, k in enumerate(self.iterations)
         ]
+        trial = self.trial_duration or self.segment
+        frame = 1.0 / self.fps
         return f"""<div id="exo-ilc-cue" style="position: absolute; left: 12px; top: 10px;
  font: 16px sans-serif; background: rgba(255,255,255,0.85); padding: 6px 10px;
  border-radius: 4px">{html.escape(self.plant)} plant</div>
 <script>
 (function () {{
   var legend = {json.dumps(legend)}, segment = {self.segment!r};
+  var trial = {trial!r}, frame = {frame!r};
   var cue = document.getElementById("exo-ilc-cue");
   function update() {{
-    var a = viewer.animator && viewer.animator.actions && viewer.animator.actions[0];
-    var t = a ? a.time : 0;
+    var an = viewer.animator;
+    var t = an && typeof an.time === "number" ? an.time : 0;
     var i = Math.min(legend.length - 1, Math.max(0, Math.floor(t / segment)));
+    var f = Math.min(1, Math.max(0, (t - i * segment) / Math.max(segment - frame, frame)));
     var parts = legend.map(function (e, j) {{
       var s = '<span style="color:' + e.color + '">&#9679; ' + e.k + '</span>';
       return j === i ? '<b style="font-size:20px">' + s + '</b>' : s;
     }});
     cue.innerHTML = "{html.escape(self.plant)} plant, iteration " + legend[i].k +
-      " &nbsp; t = " + (t - i * segment).toFixed(1) + " s<br>" + parts.join(" &nbsp; ") +
+      " &nbsp; t = " + (f * trial).toFixed(1) + " s<br>" + parts.join(" &nbsp; ") +
       '<br><span style="color:#2e9e3e">&#9679; ghost and path: reference q_d</span>';
   }}
   setInterval(update, 100);
@@ -378,4 +397,6 @@ def build_playback(data: PlaybackData, speed: float = 1.0, fps: int = 30) -> Pla
     real.display(data.q[iterations[0]][0])
     ghost.display(data.q_ref[0])
     vis.set_animation(anim, play=True, repetitions=0)
-    return Playback(window, vis, frame / fps, iterations, frames_per_trial / fps, data.plant)
+    return Playback(
+        window, vis, frame / fps, iterations, frames_per_trial / fps, data.plant, T, fps
+    )

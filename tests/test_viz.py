@@ -162,9 +162,11 @@ def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
 )
 def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_path):
     assert CHROMIUM is not None, "CI must have chromium (.ci/run installs it)"
-    pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=4.0, fps=10)
+    pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=10.0, fps=10)
     html = pb.write_html(tmp_path / "fast.html")
-    dom = _chromium(html, int(pb.duration * 1000) + 2500, "--dump-dom").stdout
+    # 1 s of animation; the scene arrives asynchronously (virtual time passes meanwhile), so
+    # the budget is generous: once the animation has ended nothing renders and time is cheap.
+    dom = _chromium(html, int(pb.duration * 1000) + 30_000, "--dump-dom").stdout
     cue = re.search(r'<div id="exo-ilc-cue"[^>]*>(.*?)</div>', dom, re.S)
     assert cue, "no cue in the page"
     text = re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", cue.group(1)))

@@ -35,7 +35,7 @@ __all__ = [
     "write_assistance",
 ]
 
-#: The columns of assistance.csv (a contract: issue 15).
+#: The columns of assistance.csv, in order (a contract: names and order do not change).
 ASSISTANCE_COLUMNS = (
     "law",
     "scenario",

@@ -14,11 +14,8 @@ MAX_LINES = 600
 #: Modules still over the limit, being split along their seams (this set only shrinks).
 OVER_LIMIT = {
     "exo_ilc.control.constraints",
-    "exo_ilc.dynamics.identification",
-    "exo_ilc.dynamics.kernels",
     "exo_ilc.io",
     "exo_ilc.session.session",
-    "exo_ilc.sim.plants",
 }
 
 
@@ -101,6 +98,7 @@ def test_the_import_graph_has_no_circle():
 def test_no_module_is_over_600_lines(name):
     lines = MODULES[name].read_text().count("\n")
     if name in OVER_LIMIT:
+        assert lines > MAX_LINES, f"{name} is within the limit now: remove it from OVER_LIMIT"
         pytest.xfail(f"{lines} lines, to be split")
     assert lines <= MAX_LINES, f"{MODULES[name]}: {lines} lines"
 

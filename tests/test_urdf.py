@@ -445,3 +445,19 @@ def test_seven_joint_arm_in_memory_is_the_shipped_file():
     assert arm.joint_names == build_models(default_urdf(7), geometry=False).joint_names
     _same_dynamics(arm.model, _SEVEN)
     assert np.allclose(arm.effort_limit, [40, 40, 20, 30, 5, 6, 6])
+
+
+@pytest.mark.parametrize("name", ["ur5", "z1"])
+def test_arm_model_loads_an_example_robot_from_its_own_urdf(name):
+    from exo_ilc.dynamics.rigid_body import ArmModel
+
+    path, _, joints = SERIAL[name]
+    arm = ArmModel.load(path)
+    assert tuple(arm.joint_names) == joints and arm.visual_model.ngeoms > 0
+
+
+def test_arm_model_refuses_a_branching_tree_in_one_line():
+    from exo_ilc.dynamics.rigid_body import ArmModel
+
+    with pytest.raises(UnsupportedChainError, match="branches at link 'panda_hand'"):
+        ArmModel.load(PANDA)

@@ -26,8 +26,7 @@ import pinocchio as pin
 
 from exo_ilc.dynamics.validation import as_state
 from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
-from exo_ilc.io import captured_stderr_fd
-from exo_ilc.urdf import load_urdf
+from exo_ilc.urdf import build_models
 
 __all__ = [
     "ArmModel",
@@ -75,7 +74,8 @@ class ArmModel:
         Parameters
         ----------
         path : path-like
-            URDF file; relative mesh paths are resolved from its folder.
+            URDF file; ``package://`` and relative mesh paths are resolved by
+            :func:`exo_ilc.urdf.build_models` (a mesh not found is left out, with a warning).
         gravity : (3,) array_like
             Gravity vector of the model.
 
@@ -84,25 +84,11 @@ class ArmModel:
         ArmModel
         """
         path = Path(path)
-        urdf = load_urdf(path)  # numbers, structure and physics, naming the link or joint
-        types = {j.name: j.type for j in urdf.robot.joints}
-        with captured_stderr_fd() as stderr:  # urdfdom prints to fd 2: keep it off the screen
-            try:
-                model, cmodel, vmodel = pin.buildModelsFromUrdf(
-                    str(path), package_dirs=[str(path.parent)]
-                )
-            except (ValueError, RuntimeError) as exc:
-                failed = exc
-            else:
-                failed = None
-        if failed is not None:
-            said = " ".join(" ".join(stderr).split())
-            raise ExoIlcInputError(
-                f"{path}: Pinocchio cannot load it: {failed}" + (f" ({said})" if said else "")
-            ) from failed
-        _check_joints(model, str(path), types)
-        model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
-        return cls(model, cmodel, vmodel, path)
+        built = build_models(path)  # numbers, structure and physics, naming the link or joint
+        types = {j.name: j.type for j in built.urdf.robot.joints}
+        _check_joints(built.model, str(path), types)
+        built.model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
+        return cls(built.model, built.collision_model, built.visual_model, path)
 
     @classmethod
     def from_parameters(cls, params, directory: str | os.PathLike | None = None) -> ArmModel:

@@ -28,10 +28,11 @@ from numba import njit
 
 from exo_ilc.control.base import TrialData
 from exo_ilc.disturbance import Disturbance
-from exo_ilc.dynamics.kernels import _rnea_state, pack_model
+from exo_ilc.dynamics.compiled.generic import rnea_kernel
+from exo_ilc.dynamics.compiled.packing import pack_model
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
-from exo_ilc.sim.myo.mapping import ShoulderMapping, _to_exo
+from exo_ilc.sim.myo.mapping import ShoulderMapping, to_exo_kernel
 from exo_ilc.sim.myo.model import (
     MUSCLE_GROUPS,
     SHOULDER_JOINTS,
@@ -40,7 +41,8 @@ from exo_ilc.sim.myo.model import (
     muscles_of,
     require_mujoco,
 )
-from exo_ilc.sim.plants import Plant, StateBound, TrialResult, _check_inputs, _pd_reference, _x0
+from exo_ilc.sim.nonlinear import pd_reference
+from exo_ilc.sim.plant import Plant, StateBound, TrialResult, check_trial_inputs, initial_state
 
 __all__ = ["MusculoskeletalPlant"]
 
@@ -60,13 +62,13 @@ def _control(qpos, qvel, qadr, dadr, A, B, P, w, kp, kv, lim, tp, et, Fn, Gn, cu
         md[i] = qvel[dadr[i]]
     x = np.empty(4)
     J = np.empty((4, 5))
-    _to_exo(A, B, P, m, x, J)
+    to_exo_kernel(A, B, P, m, x, J)
     xd = J @ md
     q = np.array([x[0], x[1], x[3]])
     qd = np.array([xd[0], xd[1], xd[3]])
     u = w - kp * q - kv * qd
     v = np.empty(3)
-    _rnea_state(Fn, Gn, q, qd, u, 1.0, v)
+    rnea_kernel(Fn, Gn, q, qd, u, 1.0, v)
     for j in range(3):
         X[k, j], XD[k, j], U[k, j] = q[j], qd[j], u[j]
         if cuff[3] > 0.0 and abs(v[j]) > lim[j]:
@@ -76,7 +78,7 @@ def _control(qpos, qvel, qadr, dadr, A, B, P, w, kp, kv, lim, tp, et, Fn, Gn, cu
     tau = v + tp
     if cuff[4] > 0.0:  # eta as the nominal arm's torque A_nom(q) eta
         te = np.empty(3)
-        _rnea_state(Fn, Gn, q, np.zeros(3), et, 0.0, te)
+        rnea_kernel(Fn, Gn, q, np.zeros(3), et, 0.0, te)
         tau += te
     tx = np.array([tau[0], tau[1], -cuff[1] * (x[2] - cuff[0]) - cuff[2] * xd[2], tau[2]])
     f = J.T @ tx
@@ -330,9 +332,9 @@ class MusculoskeletalPlant(Plant):
         TrialResult
             With ``torque`` (the exoskeleton's v), ``saturated_mask``, ``saturated_samples``.
         """
-        u_ff = _check_inputs(3, u_ff, reference, feedback, eta)
+        u_ff = check_trial_inputs(3, u_ff, reference, feedback, eta)
         eta = self._eta(reference, eta)
-        q0, qd0 = _x0(reference, x0)
+        q0, qd0 = initial_state(reference, x0)
         N = u_ff.shape[0]
         if tau_patient is None:
             tau_patient = np.zeros((N, 3))
@@ -342,7 +344,7 @@ class MusculoskeletalPlant(Plant):
         mj, m = require_mujoco()[0], self.model
         m.opt.timestep = reference.dt
         d = self.reset(q0, qd0, reference)
-        W = u_ff + _pd_reference(reference, feedback)
+        W = u_ff + pd_reference(reference, feedback)
         X, XD, U, V = (np.zeros((N, 3)) for _ in range(4))
         S = np.zeros((N, 3), dtype=bool)
         Fn, Gn = self._packed

@@ -32,17 +32,22 @@ from exo_ilc.sim.plant import (
     initial_state,
 )
 
-__all__ = ["ENGINES", "NonlinearPlant", "BatchResult"]
+__all__ = ["ENGINES", "NonlinearPlant", "BatchResult", "pd_reference"]
 
 
 _PD_REF: list = []
 
 
-def _pd_reference(reference: Reference, feedback: PDFeedback) -> np.ndarray:
+def pd_reference(reference: Reference, feedback: PDFeedback) -> np.ndarray:
     """``Kp q_d + Kv qd_d`` of a reference (N, n), kept for the last reference and gains.
 
     The part of ``w = u_ff + Kp q_d + Kv qd_d`` that does not change between trials (both
     nonlinear engines get ``w = u_ff`` plus it, so their arithmetic stays the same).
+
+    Parameters
+    ----------
+    reference : Reference
+    feedback : PDFeedback
     """
     kp, kv = feedback.kp, feedback.kv
     if _PD_REF:
@@ -197,7 +202,7 @@ class NonlinearPlant(Plant):
             engine, (nominal, patient) = trial_counted, self._packed_models()
         else:
             engine, nominal, patient = pinocchio_trial, self.nominal.model, self.plant.model
-        w = u_ff + _pd_reference(reference, feedback)
+        w = u_ff + pd_reference(reference, feedback)
         limit = self.effort_limit if self.saturate else None
         Q, QD, QDD, U, V, S, bad, nsat = engine(
             nominal, patient, w, feedback.kp, feedback.kv, eta, tau_patient, limit, q0, qd0,
@@ -288,7 +293,7 @@ class NonlinearPlant(Plant):
         Fn = np.broadcast_to(nominal[0], (B, *nominal[0].shape))
         Gn = np.broadcast_to(nominal[1], (B, 3))
         kp, kv = feedback.kp, feedback.kv
-        w = u_ff + _pd_reference(reference, feedback)
+        w = u_ff + pd_reference(reference, feedback)
         limit = self.effort_limit if self.saturate else None
         Q, QD, QDD, U, V, S, bad, nsat = trial_batch(
             (Fn, Gn), (Fp, Gp), w, np.broadcast_to(kp, (B, self.n)),

@@ -44,6 +44,7 @@ __all__ = [
     "terms",
     "terms_batch",
     "stage",
+    "rnea_kernel",
     "workspace",
 ]
 
@@ -411,6 +412,9 @@ def _cached_kernels(stamp):
 
 
 _rnea_state, _aba_state, _terms_one, _terms_range, _rnea_range, _stage = _cached_kernels(STAMP)
+#: The compiled RNEA of one state, for other compiled code:
+#: ``rnea_kernel(F, G, q, qd, qdd, gravity_scale, tau_out)`` on a packed model (F, G).
+rnea_kernel = _rnea_state
 
 
 #: Below this many states :func:`terms_batch` runs in the calling thread (starting the

@@ -105,8 +105,22 @@ def _exo_rotation(q1, q2, psi):
 
 
 @njit(cache=True)
-def _to_exo(A, B, P, m, x, J):
-    """x = (q1, q2, psi, q3) of m = (e, s, c, r, elbow); J (4, 5) = dx/dm, in place."""
+def to_exo_kernel(A, B, P, m, x, J):  # pragma: no cover - compiled
+    """x = (q1, q2, psi, q3) of m = (e, s, c, r, elbow); J (4, 5) = dx/dm, in place.
+
+    Parameters
+    ----------
+    A, B : (3,) arrays
+        The model's shoulder rotation axes (plane of elevation, elevation).
+    P : (3, 3) array
+        The thorax-to-exoskeleton frame change.
+    m : (5,) array
+        The model's coordinates.
+    x : (4,) array
+        Out: the exoskeleton's angles and the axial rotation.
+    J : (4, 5) array
+        Out: the Jacobian dx/dm.
+    """
     e, s = m[0], m[1]
     RAe = _rot(A, e)
     RAeB = RAe @ _rot(B, s)
@@ -239,7 +253,7 @@ class ShoulderMapping:
         """
         m = np.asarray(m, dtype=float).reshape(5)
         x, J = np.empty(4), np.empty((4, 5))
-        _to_exo(self.A, self.B, self.P, m, x, J)
+        to_exo_kernel(self.A, self.B, self.P, m, x, J)
         return x, J
 
     def to_model(self, x, plane_hint: float = 0.0, tiny: float = 1e-12) -> np.ndarray:

@@ -100,7 +100,7 @@ def test_model_based_laws_check_the_trial(small):
     data = _trial_on_plant(other, fb, np.zeros_like(other.q))
     with pytest.raises(ExoIlcInputError, match="lifted model is for 3 joints"):
         NormOptimal(models).update(data)
-    with pytest.raises(ExoIlcInputError, match="in \\(0, 2\\)"):
+    with pytest.raises(ExoIlcInputError, match="gamma: 2.5 is outside \\(0, 2\\)"):
         InverseModel(models, gamma=2.5)
-    with pytest.raises(ExoIlcInputError, match="cut-off"):
+    with pytest.raises(ExoIlcInputError, match="cutoff_hz: -1 is outside"):
         QFiltered(NoLearning(), cutoff_hz=-1)

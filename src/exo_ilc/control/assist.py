@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData
-from exo_ilc.control.laws import _gains, lead
+from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_gain, as_number
+from exo_ilc.control.laws import lead
 from exo_ilc.control.lifted import LiftedJoint
 from exo_ilc.errors import ExoIlcInputError
 
@@ -100,16 +100,13 @@ class AssistOptions:
     initial_assistance: float = 1.0
 
     def __post_init__(self):
-        if not (np.isfinite(self.band) and self.band > 0):
-            raise ExoIlcInputError(f"assist band must be > 0 rad, got {self.band!r}")
-        dead = 0.4 * self.band if self.deadband is None else self.deadband
-        if not (np.isfinite(dead) and 0 <= dead <= self.band):
-            raise ExoIlcInputError(f"assist deadband must be in [0, band], got {dead!r}")
-        object.__setattr__(self, "deadband", float(dead))
-        if not 0.0 <= self.initial_assistance <= 1.0:
-            raise ExoIlcInputError(
-                f"initial_assistance must be in [0, 1], got {self.initial_assistance!r}"
-            )
+        band = as_number("assist band (rad)", self.band, 0.0, open_lo=True)
+        dead = 0.4 * band if self.deadband is None else self.deadband
+        dead = as_number("assist deadband (rad)", dead, 0.0, band)
+        share = as_number("assist initial_assistance", self.initial_assistance, 0.0, 1.0)
+        object.__setattr__(self, "band", band)
+        object.__setattr__(self, "deadband", dead)
+        object.__setattr__(self, "initial_assistance", share)
 
 
 class _Assist(LearningLaw):
@@ -207,11 +204,9 @@ class AssistForgetting(_Assist):
         n: int = 3,
     ):
         super().__init__(n, options or AssistOptions(), torque_map)
-        self.gp = _gains(gp, self.n, "gp")
-        self.gd = _gains(gd, self.n, "gd")
-        if not 0.0 < forgetting <= 1.0:
-            raise ExoIlcInputError(f"forgetting must be in (0, 1], got {forgetting!r}")
-        self.f = float(forgetting)
+        self.gp = as_gain(f"{self.name} gp", gp, self.n)
+        self.gd = as_gain(f"{self.name} gd", gd, self.n)
+        self.f = as_number(f"{self.name} forgetting", forgetting, 0.0, 1.0, open_lo=True)
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Next trial's feedforward: the assistance forgets and learns from the dead-zoned error.
@@ -298,17 +293,13 @@ class AssistNormOptimal(_Assist):
     ):
         super().__init__(len(models), options or AssistOptions(), torque_map)
         self.models = list(models)
-        if not (q > 0 and r > 0):
-            raise ExoIlcInputError("norm-optimal weights q and r must be positive")
-        if not growth > 1:
-            raise ExoIlcInputError(f"growth must be > 1, got {growth!r}")
-        if not 0 <= shrink < 1:
-            raise ExoIlcInputError(f"shrink must be in [0, 1), got {shrink!r}")
-        if not 0 < omega_min <= omega_max:
-            raise ExoIlcInputError("need 0 < omega_min <= omega_max")
-        self.q, self.r = float(q), float(r)
-        self.growth, self.shrink = float(growth), float(shrink)
-        self.omega_min, self.omega_max = float(omega_min), float(omega_max)
+        law = self.name
+        self.q = as_number(f"{law} q", q, 0.0, open_lo=True)
+        self.r = as_number(f"{law} r", r, 0.0, open_lo=True)
+        self.growth = as_number(f"{law} growth", growth, 1.0, open_lo=True)
+        self.shrink = as_number(f"{law} shrink", shrink, 0.0, 1.0, open_hi=True)
+        self.omega_min = as_number(f"{law} omega_min", omega_min, 0.0, open_lo=True)
+        self.omega_max = as_number(f"{law} omega_max", omega_max, self.omega_min)
         self.scale = []
         for m in self.models:
             peak = m.gain_peak()

@@ -18,6 +18,8 @@ Sign convention: ``e = q_d - q`` (paper, after eq. 12).
 
 from __future__ import annotations
 
+import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
 
@@ -30,13 +32,170 @@ __all__ = [
     "PDFeedback",
     "LearningUpdate",
     "LearningLaw",
+    "to_float",
+    "as_number",
+    "as_gain",
 ]
 
 
-def _check_2d(name: str, a, shape) -> np.ndarray:
+def _shown(value) -> str:
+    """A value for a one-line message: its repr, or its size when the repr is long."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        digits = len(str(abs(int(value))))
+        if digits > 20:
+            return f"an integer of {digits} digits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def to_float(name: str, value) -> float:
+    """One number as a Python float, or a one-line error naming the parameter.
+
+    Accepts ints, floats and NumPy scalars (not bools or strings); NaN and infinities pass
+    (see :func:`as_number` for the finite, ranged check).
+
+    Parameters
+    ----------
+    name : str
+        The parameter (and where it comes from) as the error message names it.
+    value : object
+        The value given.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ExoIlcInputError
+        When ``value`` is not a real number or too large for a float (e.g. an integer of
+        400 digits).
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ExoIlcInputError(f"{name}: expected a number, got {_shown(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise ExoIlcInputError(f"{name}: {_shown(value)} is too large for a float") from None
+
+
+def as_number(
+    name: str,
+    value,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    open_lo: bool = False,
+    open_hi: bool = False,
+) -> float:
+    """A law parameter as a finite float within ``[lo, hi]``; one line naming it otherwise.
+
+    The one numeric check of law parameters: the laws call it wherever they turn a
+    parameter into a float, and the law registry on the values a configuration gives.
+
+    Parameters
+    ----------
+    name : str
+        The parameter (and where it comes from) as the error message names it.
+    value : object
+        The value given.
+    lo, hi : float
+        Allowed range (closed unless ``open_lo`` / ``open_hi``).
+    open_lo, open_hi : bool
+        Whether ``lo`` / ``hi`` themselves are excluded.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ExoIlcInputError
+        When the value is not a number, not finite, too large for a float or out of range.
+
+    Examples
+    --------
+    >>> as_number("r", 1e-5, 0.0, open_lo=True)
+    1e-05
+    """
+    x = to_float(name, value)
+    if not math.isfinite(x):
+        raise ExoIlcInputError(f"{name}: {_shown(value)} is not finite")
+    if x < lo or x > hi or (open_lo and x == lo) or (open_hi and x == hi):
+        rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
+        raise ExoIlcInputError(f"{name}: {_shown(value)} is outside {rng}")
+    return x
+
+
+def as_gain(
+    name: str,
+    value,
+    n: int,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    open_lo: bool = False,
+) -> np.ndarray:
+    """A per-joint gain as an (n,) float array: one number for every joint, or n numbers.
+
+    Each entry is checked by :func:`as_number`; a sequence of another length is refused
+    with one line naming the parameter and the expected shape (no NumPy broadcast error).
+
+    Parameters
+    ----------
+    name : str
+        The parameter (and where it comes from) as the error message names it.
+    value : float or (n,) array_like
+        One value for every joint, or one per joint.
+    n : int
+        Number of joints.
+    lo, hi : float
+        Allowed range of each entry (closed unless ``open_lo``).
+    open_lo : bool
+        Whether ``lo`` itself is excluded.
+
+    Returns
+    -------
+    (n,) array
+        A new array.
+
+    Raises
+    ------
+    ExoIlcInputError
+
+    Examples
+    --------
+    >>> as_gain("gp", 2.0, 3).tolist()
+    [2.0, 2.0, 2.0]
+    """
+    if isinstance(value, np.ndarray):
+        entries = value.tolist() if value.ndim else [value.item()]
+        shape = value.shape
+    elif isinstance(value, list | tuple):
+        entries, shape = list(value), (len(value),)
+    else:
+        entries, shape = [value], ()
+    if len(shape) > 1 or (len(shape) == 1 and len(entries) not in (1, n)):
+        got = f"shape {shape}" if len(shape) > 1 else f"{len(entries)} values"
+        raise ExoIlcInputError(
+            f"{name}: expected one number or {n} numbers (one per joint), got {got}"
+        )
+    label = [name] if len(entries) == 1 else [f"{name}[{j}]" for j in range(n)]
+    out = [as_number(w, v, lo, hi, open_lo=open_lo) for w, v in zip(label, entries, strict=True)]
+    return np.array(out * n if len(out) == 1 else out, dtype=float)
+
+
+def _check_2d(name: str, a, shape, t: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.shape != shape:
         raise ExoIlcInputError(f"trial data {name!r} must have shape {shape}, got {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise ExoIlcInputError(
+            f"trial data {name!r} is not finite at sample {k} (t = {t[k]:.6g} s), joint "
+            f"{j + 1}: {a[k, j]}"
+        )
     return a
 
 
@@ -80,6 +239,9 @@ class TrialData:
 
     def __post_init__(self):
         t = np.asarray(self.t, dtype=float)
+        if t.ndim == 1 and not np.all(np.isfinite(t)):
+            k = int(np.flatnonzero(~np.isfinite(t))[0])
+            raise ExoIlcInputError(f"trial time grid is not finite at sample {k}: {t[k]}")
         if t.ndim != 1 or t.size < 3 or not np.all(np.diff(t) > 0):
             raise ExoIlcInputError("trial time grid must be 1-D, ascending, with >= 3 samples")
         object.__setattr__(self, "t", t)
@@ -99,7 +261,7 @@ class TrialData:
                         )
                     object.__setattr__(self, f.name, value)
                     continue
-            object.__setattr__(self, f.name, _check_2d(f.name, value, shape))
+            object.__setattr__(self, f.name, _check_2d(f.name, value, shape, t))
 
     @property
     def n(self) -> int:
@@ -147,11 +309,10 @@ class PDFeedback:
     kv: np.ndarray
 
     def __post_init__(self):
-        kp, kv = np.asarray(self.kp, float), np.asarray(self.kv, float)
-        if kp.ndim != 1 or kp.shape != kv.shape:
-            raise ExoIlcInputError(f"Kp and Kv must be 1-D of one length: {kp.shape}, {kv.shape}")
-        if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kv))):
-            raise ExoIlcInputError("Kp and Kv must be finite")
+        shapes = tuple(np.shape(np.asarray(g, dtype=object)) for g in (self.kp, self.kv))
+        if len(shapes[0]) != 1 or shapes[0] != shapes[1]:
+            raise ExoIlcInputError(f"Kp and Kv must be 1-D of one length: {shapes[0]}, {shapes[1]}")
+        kp, kv = (as_gain(name, g, shapes[0][0]) for name, g in (("Kp", self.kp), ("Kv", self.kv)))
         if np.any(kp < 0) or np.any(kv < 0):
             raise ExoIlcInputError("Kp and Kv must be >= 0 (positive semi-definite diagonals)")
         object.__setattr__(self, "kp", kp)

@@ -24,11 +24,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import butter, filtfilt, freqz
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData
+from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_gain, as_number
 from exo_ilc.control.lifted import JointAnalysis, LiftedJoint
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
+    "LinearLaw",
     "NoLearning",
     "PType",
     "PDType",
@@ -55,15 +56,11 @@ def lead(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _gains(g, n: int, name: str) -> np.ndarray:
-    g = np.broadcast_to(np.asarray(g, dtype=float), (n,)).copy()
-    if not np.all(np.isfinite(g)):
-        raise ExoIlcInputError(f"{name} must be finite")
-    return g
-
-
-class _LinearLaw(LearningLaw):
+class LinearLaw(LearningLaw):
     """A law whose update is linear in the trial's errors (lifted analysis applies).
+
+    The base of the linear laws here and in :mod:`exo_ilc.control.model_based`; it does not
+    implement :meth:`~exo_ilc.control.base.LearningLaw.update` itself.
 
     Each such law carries its own lifted operator (:meth:`shifted_step`), its symbol
     (:meth:`symbol`) and what is known of its spectrum on a finite trial (:meth:`spectrum`),
@@ -143,7 +140,7 @@ class NoLearning(LearningLaw):
         return LearningUpdate(np.zeros_like(trial.u_ff))
 
 
-class PDD2(_LinearLaw):
+class PDD2(LinearLaw):
     """Linear PDD^2-type law: ``u+[k] = u[k] + Gp e[k+1] + Gd ed[k+1] + Gdd edd[k+1]``.
 
     Parameters
@@ -159,8 +156,9 @@ class PDD2(_LinearLaw):
 
     def __init__(self, gp, gd, gdd, n: int = 3, name: str | None = None, feedback=None):
         self.n = n
+        law = name or self.name
         self.gp, self.gd, self.gdd = (
-            _gains(g, n, k) for g, k in ((gp, "Gp"), (gd, "Gd"), (gdd, "Gdd"))
+            as_gain(f"{law} {k}", g, n) for g, k in ((gp, "gp"), (gd, "gd"), (gdd, "gdd"))
         )
         self.feedback = feedback  # needed for the lifted analysis of the edd term
         if name:
@@ -177,7 +175,7 @@ class PDD2(_LinearLaw):
     def symbol(self, j, model, dt=1e-3):
         """``m = 1 - Gp z Hq - Gd z Hv`` (minus the Gdd term through the PD loop) of joint j.
 
-        Overrides :meth:`_LinearLaw.symbol`.
+        Overrides :meth:`LinearLaw.symbol`.
         """
         w, z, Hq, Hv = model.frequency_response()
         m = 1 - self.gp[j] * z * Hq - self.gd[j] * z * Hv
@@ -189,7 +187,7 @@ class PDD2(_LinearLaw):
     def spectrum(self, j, model, dt=1e-3):
         """rho(M) and ||M||_2 of joint j from M's diagonal.
 
-        Overrides :meth:`_LinearLaw.spectrum`.
+        Overrides :meth:`LinearLaw.spectrum`.
 
         M is lower-triangular Toeplitz: every eigenvalue is its diagonal, exactly, and
         ||M_N||_2 <= sup |m| for every N.
@@ -211,7 +209,7 @@ class PDD2(_LinearLaw):
     def shifted_step(self, j, model, dt=1e-3):
         """The lower-triangular Toeplitz M of this law on joint j's lifted model.
 
-        Overrides :meth:`_LinearLaw.shifted_step`.
+        Overrides :meth:`LinearLaw.shifted_step`.
         """
         gp, gd, gdd = self.gp[j], self.gd[j], self.gdd[j]
         if gdd != 0:
@@ -282,7 +280,7 @@ class PDType(PDD2):
         super().__init__(gp, gd, 0.0, n, name)
 
 
-class QFiltered(_LinearLaw):
+class QFiltered(LinearLaw):
     """``u+ = Q(inner update)`` with Q a zero-phase Butterworth low-pass (``filtfilt``).
 
     Parameters
@@ -295,11 +293,9 @@ class QFiltered(_LinearLaw):
     """
 
     def __init__(self, inner: LearningLaw, cutoff_hz: float = 5.0, order: int = 2):
-        if not (np.isfinite(cutoff_hz) and cutoff_hz > 0):
-            raise ExoIlcInputError(f"Q-filter cut-off must be positive, got {cutoff_hz!r}")
         self.inner = inner
-        self.cutoff_hz = float(cutoff_hz)
-        self.order = int(order)
+        self.cutoff_hz = as_number("Q-filter cutoff_hz", cutoff_hz, 0.0, open_lo=True)
+        self.order = int(as_number("Q-filter order", order, 1, 20))
         self.n = getattr(inner, "n", 3)
         self.name = f"q_filtered_{inner.name}"
         self._ba: dict[float, tuple] = {}
@@ -332,7 +328,7 @@ class QFiltered(_LinearLaw):
     def symbol(self, j, model, dt=1e-3):
         """|Q|^2 times the inner law's symbol (filtfilt applies Q forwards and backwards).
 
-        Overrides :meth:`_LinearLaw.symbol`.
+        Overrides :meth:`LinearLaw.symbol`.
         """
         w, inner = self.inner.symbol(j, model, dt)
         b, a = butter(self.order, self.cutoff_hz / (0.5 / dt))
@@ -342,7 +338,7 @@ class QFiltered(_LinearLaw):
     def shifted_step(self, j, model, dt: float = 1e-3):
         """``Q M_inner`` on joint j: the inner law's step followed by the zero-phase filter.
 
-        Overrides :meth:`_LinearLaw.shifted_step`.
+        Overrides :meth:`LinearLaw.shifted_step`.
         """
         inner, n1 = self.inner.shifted_step(j, model, dt=dt)
 

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_ilc.control.base import LearningUpdate, TrialData
-from exo_ilc.control.laws import _gains, _LinearLaw
+from exo_ilc.control.base import LearningUpdate, TrialData, as_gain, as_number
+from exo_ilc.control.laws import LinearLaw
 from exo_ilc.control.lifted import JointAnalysis, LiftedJoint
 from exo_ilc.control.ltv import DecoupledLTI, LiftedModel
 from exo_ilc.errors import ExoIlcInputError
@@ -31,7 +31,7 @@ from exo_ilc.errors import ExoIlcInputError
 __all__ = ["NormOptimal", "Gradient", "InverseModel"]
 
 
-class _ModelBased(_LinearLaw):
+class _ModelBased(LinearLaw):
     def __init__(self, model, n: int = 3):
         self.models: list[LiftedJoint] | None = None
         self._provider = None
@@ -101,9 +101,8 @@ class NormOptimal(_ModelBased):
 
     def __init__(self, model, q: float = 1.0, r: float = 1e-6, n: int = 3):
         super().__init__(model, n)
-        if not (q > 0 and r > 0):
-            raise ExoIlcInputError("norm-optimal weights q and r must be positive")
-        self.q, self.r = float(q), float(r)
+        self.q = as_number(f"{self.name} q", q, 0.0, open_lo=True)
+        self.r = as_number(f"{self.name} r", r, 0.0, open_lo=True)
         if self._fixed is not None:  # factorize once
             self._fixed.norm_optimal_step(np.zeros((self._fixed.N, self.n)), self.q, self.r)
 
@@ -118,7 +117,7 @@ class NormOptimal(_ModelBased):
     def symbol(self, j, model, dt=1e-3):
         """``m = r / (q |Hq|^2 + r)`` of joint j.
 
-        Overrides :meth:`_LinearLaw.symbol`.
+        Overrides :meth:`LinearLaw.symbol`.
         """
         w, _, Hq, _ = model.frequency_response()
         return w, self.r / (self.q * np.abs(Hq) ** 2 + self.r)
@@ -126,7 +125,7 @@ class NormOptimal(_ModelBased):
     def spectrum(self, j, model, dt=1e-3):
         """rho(M) = ||M||_2 of joint j on the finite trial.
 
-        Overrides :meth:`_LinearLaw.spectrum`.
+        Overrides :meth:`LinearLaw.spectrum`.
 
         M = I - f(P_s^T P_s), f(s) = q s / (q s + r), is symmetric with eigenvalues
         r / (q s_i + r) in (0, 1): rho = ||M||_2 = r / (q sigma_min^2 + r) < 1 for every
@@ -141,7 +140,7 @@ class NormOptimal(_ModelBased):
     def shifted_step(self, j, model, dt=1e-3):
         """``M = I - (q P_s^T P_s + r I)^-1 q P_s^T P_s`` on joint j's shifted input.
 
-        Overrides :meth:`_LinearLaw.shifted_step`.
+        Overrides :meth:`LinearLaw.shifted_step`.
         """
         n1 = model.N - 1
 
@@ -182,7 +181,7 @@ class Gradient(_ModelBased):
             beta = [1.0 / m.gain_peak() ** 2 for m in self.models]
         elif beta is None and self._fixed is not None:
             beta = 1.0 / self._fixed.gain_peak() ** 2
-        self.beta = None if beta is None else _gains(beta, self.n, "beta")
+        self.beta = None if beta is None else as_gain(f"{self.name} beta", beta, self.n)
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Next trial's feedforward ``u + beta P^T e`` (beta = 1 / sigma_max(P)^2 when automatic).
@@ -198,7 +197,7 @@ class Gradient(_ModelBased):
     def symbol(self, j, model, dt=1e-3):
         """``m = 1 - beta |Hq|^2`` of joint j.
 
-        Overrides :meth:`_LinearLaw.symbol`.
+        Overrides :meth:`LinearLaw.symbol`.
         """
         w, _, Hq, _ = model.frequency_response()
         return w, 1 - self.beta[j] * np.abs(Hq) ** 2
@@ -206,7 +205,7 @@ class Gradient(_ModelBased):
     def spectrum(self, j, model, dt=1e-3):
         """rho(M) = ||M||_2 of joint j on the finite trial.
 
-        Overrides :meth:`_LinearLaw.spectrum`.
+        Overrides :meth:`LinearLaw.spectrum`.
 
         M = I - beta P_s^T P_s is symmetric with eigenvalues 1 - beta s_i:
         rho = ||M||_2 = max(1 - beta sigma_min^2, beta sigma_max^2 - 1) (Lanczos).
@@ -221,7 +220,7 @@ class Gradient(_ModelBased):
     def shifted_step(self, j, model, dt=1e-3):
         """``M = I - beta P_s^T P_s`` on joint j's shifted input.
 
-        Overrides :meth:`_LinearLaw.shifted_step`.
+        Overrides :meth:`LinearLaw.shifted_step`.
         """
         self._lti()
         b = self.beta[j]
@@ -257,9 +256,7 @@ class InverseModel(_ModelBased):
 
     def __init__(self, model, gamma: float = 0.8, n: int = 3):
         super().__init__(model, n)
-        if not 0 < gamma < 2:
-            raise ExoIlcInputError(f"inverse-model gain must be in (0, 2), got {gamma!r}")
-        self.gamma = float(gamma)
+        self.gamma = as_number(f"{self.name} gamma", gamma, 0.0, 2.0, open_lo=True, open_hi=True)
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Next trial's feedforward ``u + gamma P^-1 e`` (the shifted inverse of the lifted model).
@@ -272,7 +269,7 @@ class InverseModel(_ModelBased):
     def symbol(self, j, model, dt=1e-3):
         """``m = 1 - gamma`` at every frequency.
 
-        Overrides :meth:`_LinearLaw.symbol`.
+        Overrides :meth:`LinearLaw.symbol`.
         """
         w = np.linspace(0.0, np.pi, 8192)
         return w, np.full_like(w, 1.0 - self.gamma)
@@ -280,7 +277,7 @@ class InverseModel(_ModelBased):
     def spectrum(self, j, model, dt=1e-3):
         """rho(M) = ||M||_2 = |1 - gamma|: M = (1 - gamma) I exactly (on the model).
 
-        Overrides :meth:`_LinearLaw.spectrum`.
+        Overrides :meth:`LinearLaw.spectrum`.
         """
         rho = abs(1.0 - self.gamma)
         gap = self.gamma if self.gamma <= 1 else 1.0 - rho
@@ -289,7 +286,7 @@ class InverseModel(_ModelBased):
     def shifted_step(self, j, model, dt=1e-3):
         """``M = (1 - gamma) I`` on joint j's shifted input.
 
-        Overrides :meth:`_LinearLaw.shifted_step`.
+        Overrides :meth:`LinearLaw.shifted_step`.
         """
         g = self.gamma
 

@@ -17,7 +17,7 @@ is resolved on the model, not on the patient.
 
 With actuator torque limits (a ``torque_map`` handed in by the sim layer, law
 ``constrained_newton_ilc``) every step is instead a sparse QP (OSQP,
-:class:`~exo_ilc.control.constraints.LiftedQP` with ``coupled=True``): the same objective,
+:class:`~exo_ilc.control.qp.LiftedQP` with ``coupled=True``): the same objective,
 the LTV model's state equations as equality rows, and the torque of the next command,
 predicted through the computed-torque map of eq. (9) linearized along the trajectory,
 within ``margin`` times the limits; while the error is large the QP is repeated on the
@@ -35,12 +35,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
-from exo_ilc.control.constraints import LiftedQP, TorqueMap, effective_command
+from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData, as_number
 from exo_ilc.control.ltv import LiftedModel, LTVLifted
+from exo_ilc.control.qp import LiftedQP
+from exo_ilc.control.torque_limits import TorqueMap, effective_command
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
 
-__all__ = ["LearnedModel", "NewtonILC"]
+__all__ = ["LearnedModel", "NewtonILC", "MAX_INNER"]
+
+#: Largest number of model steps per trial (``inner_iterations``).
+MAX_INNER = 1000
 
 
 class LearnedModel(ABC):
@@ -128,7 +132,7 @@ class NewtonILC(LearningLaw):
     feedback : PDFeedback, optional
         The plant's PD gains; required with ``torque_map`` (the predicted torque of the
         next command includes its feedback, as in
-        :class:`~exo_ilc.control.constraints.LiftedQP`).
+        :class:`~exo_ilc.control.qp.LiftedQP`).
     margin : float in (0, 1]
         Fraction of the limits the predicted torque may use (with ``torque_map``).
     qp_r : float, optional
@@ -153,28 +157,26 @@ class NewtonILC(LearningLaw):
     ):
         if not callable(model_for):
             raise ExoIlcInputError("newton_ilc needs a model provider model_for(trial)")
-        if not (q > 0 and r > 0):
-            raise ExoIlcInputError("norm-optimal weights q and r must be positive")
-        if not (isinstance(inner_iterations, int) and inner_iterations >= 1):
-            raise ExoIlcInputError(f"inner_iterations must be >= 1, got {inner_iterations!r}")
-        self.model_for = model_for
-        self.q, self.r = float(q), float(r)
-        self.inner_iterations = inner_iterations
-        if not inner_threshold >= 0:
-            raise ExoIlcInputError(f"inner_threshold must be >= 0, got {inner_threshold!r}")
-        self.inner_threshold = float(inner_threshold)
-        self.max_halvings = int(max_halvings)
         if name:
             self.name = name
+        law = self.name
+        self.q = as_number(f"{law} q", q, 0.0, open_lo=True)
+        self.r = as_number(f"{law} r", r, 0.0, open_lo=True)
+        if not (isinstance(inner_iterations, int) and 1 <= inner_iterations <= MAX_INNER):
+            raise ExoIlcInputError(
+                f"{law} inner_iterations must be an integer in [1, {MAX_INNER}], got "
+                f"{inner_iterations!r}"
+            )
+        self.model_for = model_for
+        self.inner_iterations = inner_iterations
+        self.inner_threshold = as_number(f"{law} inner_threshold", inner_threshold, 0.0)
+        self.max_halvings = int(as_number(f"{law} max_halvings", max_halvings, 0, 60))
         if torque_map is not None and feedback is None:
             raise ExoIlcInputError("newton_ilc with torque limits needs the plant's PD feedback")
-        if not 0 < margin <= 1:
-            raise ExoIlcInputError(f"newton_ilc margin must be in (0, 1], got {margin!r}")
-        qp_r = self.r if qp_r is None else float(qp_r)
-        if not qp_r > 0:
-            raise ExoIlcInputError(f"newton_ilc qp_r must be positive, got {qp_r!r}")
+        margin = as_number(f"{law} margin", margin, 0.0, 1.0, open_lo=True)
+        qp_r = self.r if qp_r is None else as_number(f"{law} qp_r", qp_r, 0.0, open_lo=True)
         self.torque_map, self.feedback = torque_map, feedback
-        self.margin, self.qp_r = float(margin), qp_r
+        self.margin, self.qp_r = margin, qp_r
         self._qp: LiftedQP | None = None
         self._dt: float | None = None
         self.last_info: dict = {}
@@ -191,7 +193,7 @@ class NewtonILC(LearningLaw):
 
         ``min q ||e - P du||^2 + r ||du||^2`` subject to ``|tau_k + dtau_k| <= margin *
         limit_k`` with P the LTV lifted model (its ``A_k, B_k`` enter as equality rows of
-        :class:`~exo_ilc.control.constraints.LiftedQP` with ``coupled=True``; no dense
+        :class:`~exo_ilc.control.qp.LiftedQP` with ``coupled=True``; no dense
         matrix) and ``dtau_k = Â_k (du_k - Kp dq_k - Kv dv_k) + dtau/dq dq_k + dtau/dqd
         dv_k`` the torque change through the computed-torque map (eq. 9) along the trial.
         Without ``tmap`` it is the unconstrained step (equal to
@@ -298,7 +300,7 @@ class NewtonILC(LearningLaw):
         Notes
         -----
         With a torque map (``constrained``) the trial is first rebased on the torques the
-        actuators applied (:func:`~exo_ilc.control.constraints.effective_command`), the
+        actuators applied (:func:`~exo_ilc.control.torque_limits.effective_command`), the
         model is built along it, and every step is :meth:`constrained_step`; while the
         model's max |e| exceeds ``inner_threshold`` the step is simulated on the model
         (halved until the model's error decreases), the loop and the torque map are

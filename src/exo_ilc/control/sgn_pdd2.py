@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData
+from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_number
 from exo_ilc.control.schedules import AT_THRESHOLD, HOLE_FILL, StepSchedule
 from exo_ilc.errors import ExoIlcInputError
 
@@ -116,8 +116,9 @@ class SgnPDD2Options:
     sign_deadband: float = 1e-9
 
     def __post_init__(self):
-        if not (np.isfinite(self.sign_deadband) and self.sign_deadband >= 0):
-            raise ExoIlcInputError(f"sign_deadband must be >= 0, got {self.sign_deadband!r}")
+        object.__setattr__(
+            self, "sign_deadband", as_number("sign_deadband", self.sign_deadband, 0.0)
+        )
         for name, allowed in _CHOICES.items():
             value = getattr(self, name)
             if value not in allowed:

@@ -34,6 +34,7 @@ __all__ = [
     "LearningLaw",
     "to_float",
     "as_number",
+    "as_integer",
     "as_gain",
 ]
 
@@ -127,6 +128,32 @@ def as_number(
     return x
 
 
+def as_integer(name: str, value, lo: int, hi: int) -> int:
+    """A count parameter (iterations, an order) as an int in ``[lo, hi]``; one line otherwise.
+
+    Parameters
+    ----------
+    name : str
+        The parameter (and where it comes from) as the error message names it.
+    value : object
+        The value given: an integer (not a bool, not a float).
+    lo, hi : int
+        Allowed range (closed).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ExoIlcInputError
+    """
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+    if not ok or not lo <= value <= hi:
+        raise ExoIlcInputError(f"{name} must be an integer in [{lo}, {hi}], got {_shown(value)}")
+    return int(value)
+
+
 def as_gain(
     name: str,
     value,
@@ -168,11 +195,14 @@ def as_gain(
     >>> as_gain("gp", 2.0, 3).tolist()
     [2.0, 2.0, 2.0]
     """
-    if isinstance(value, np.ndarray):
-        entries = value.tolist() if value.ndim else [value.item()]
-        shape = value.shape
-    elif isinstance(value, list | tuple):
-        entries, shape = list(value), (len(value),)
+    if isinstance(value, np.ndarray | list | tuple):
+        try:
+            array = np.asarray(value, dtype=object)
+        except ValueError:  # ragged: one entry per item, each refused below unless a number
+            array = np.empty(len(value), dtype=object)
+            array[:] = list(value)
+        shape = array.shape
+        entries = [x.item() if isinstance(x, np.generic) else x for x in array.ravel()]
     else:
         entries, shape = [value], ()
     if len(shape) > 1 or (len(shape) == 1 and len(entries) not in (1, n)):

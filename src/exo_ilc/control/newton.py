@@ -35,7 +35,14 @@ from collections.abc import Callable
 
 import numpy as np
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData, as_number
+from exo_ilc.control.base import (
+    LearningLaw,
+    LearningUpdate,
+    PDFeedback,
+    TrialData,
+    as_integer,
+    as_number,
+)
 from exo_ilc.control.ltv import LiftedModel, LTVLifted
 from exo_ilc.control.qp import LiftedQP
 from exo_ilc.control.torque_limits import TorqueMap, effective_command
@@ -162,13 +169,10 @@ class NewtonILC(LearningLaw):
         law = self.name
         self.q = as_number(f"{law} q", q, 0.0, open_lo=True)
         self.r = as_number(f"{law} r", r, 0.0, open_lo=True)
-        if not (isinstance(inner_iterations, int) and 1 <= inner_iterations <= MAX_INNER):
-            raise ExoIlcInputError(
-                f"{law} inner_iterations must be an integer in [1, {MAX_INNER}], got "
-                f"{inner_iterations!r}"
-            )
         self.model_for = model_for
-        self.inner_iterations = inner_iterations
+        self.inner_iterations = as_integer(
+            f"{law} inner_iterations", inner_iterations, 1, MAX_INNER
+        )
         self.inner_threshold = as_number(f"{law} inner_threshold", inner_threshold, 0.0)
         self.max_halvings = int(as_number(f"{law} max_halvings", max_halvings, 0, 60))
         if torque_map is not None and feedback is None:

@@ -147,7 +147,7 @@ def test_ilc_module_never_imports_pinocchio_or_the_simulator():
 def test_compiled_update_equals_the_numpy_expression():
     """The one-pass compiled update (uniform grid, integral sums, plant acceleration) against
     the readable NumPy form of eq. (12)-(13) on a random 3-joint trial."""
-    from exo_ilc.control.sgn_pdd2 import _sign_with_deadband, error_sums
+    from exo_ilc.control.sgn_pdd2 import error_sums, sign_with_deadband
 
     rng = np.random.default_rng(3)
     N, n = 400, 3
@@ -162,7 +162,7 @@ def test_compiled_update_equals_the_numpy_expression():
         got = law.update(data)
         e, ed, edd, se, sed, sedd = error_sums(data, "integral", "plant")
         m, m1, m2 = law.gains(se, sed, sedd)
-        sgn, tol = _sign_with_deadband, law.options.sign_deadband
+        sgn, tol = sign_with_deadband, law.options.sign_deadband
         start = u if base == "total" else u_ff
         want = start + sgn(e, tol) * m + sgn(ed, tol) * m1 + sgn(edd, tol) * m2
         np.testing.assert_allclose(got.u_ff, want, rtol=0, atol=1e-15)

@@ -16,7 +16,7 @@ from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_numb
 from exo_ilc.control.schedules import AT_THRESHOLD, HOLE_FILL, StepSchedule
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["SgnPDD2Options", "SgnPDD2", "error_sums"]
+__all__ = ["SgnPDD2Options", "SgnPDD2", "error_sums", "sign_with_deadband"]
 
 
 def _trapezoid(x: np.ndarray, trial: TrialData) -> np.ndarray:
@@ -130,8 +130,21 @@ class SgnPDD2Options:
         return dict(_CHOICES)
 
 
-def _sign_with_deadband(x: np.ndarray, tol: float) -> np.ndarray:
-    """sgn(x), 0 where |x| <= tol."""
+def sign_with_deadband(x: np.ndarray, tol: float) -> np.ndarray:
+    """sgn(x), 0 where |x| <= tol (the sign the law's steps take).
+
+    Parameters
+    ----------
+    x : array
+        Signals (errors).
+    tol : float
+        Deadband half-width, >= 0 (:attr:`SgnPDD2Options.sign_deadband`).
+
+    Returns
+    -------
+    array
+        -1, 0 or +1 per entry (float).
+    """
     return np.sign(x) * (np.abs(x) > tol)
 
 
@@ -278,7 +291,7 @@ class SgnPDD2(LearningLaw):
         else:
             e, ed, edd, se, sed, sedd = error_sums(trial, o.error_sum, o.acceleration)
             m, m1, m2 = self.gains(se, sed, sedd)
-            sgn = _sign_with_deadband
+            sgn = sign_with_deadband
             u_next = base + sgn(e, tol) * m + sgn(ed, tol) * m1 + sgn(edd, tol) * m2
         info = {"se": se, "sed": sed, "sedd": sedd, "M": m, "M1": m1, "M2": m2}
         return LearningUpdate(u_next, info)

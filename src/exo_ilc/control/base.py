@@ -32,6 +32,7 @@ __all__ = [
     "PDFeedback",
     "LearningUpdate",
     "LearningLaw",
+    "LawWrapper",
     "to_float",
     "as_number",
     "as_integer",
@@ -430,3 +431,27 @@ class LearningLaw(ABC):
     def describe(self) -> dict:
         """Configuration for run records."""
         return {"name": self.name}
+
+
+class LawWrapper(LearningLaw):
+    """A law around another: its name, joints and first feedforward are the inner law's.
+
+    Parameters
+    ----------
+    inner : LearningLaw
+        The wrapped law.
+    """
+
+    def __init__(self, inner: LearningLaw):
+        if not callable(getattr(inner, "update", None)):
+            raise ExoIlcInputError(f"{type(self).__name__} wraps a law, got {inner!r}")
+        self.inner = inner
+        self.name = inner.name
+        self.n = getattr(inner, "n", None)
+
+    def initial(self, t, q_ref, qd_ref, qdd_ref):
+        """The wrapped law's first feedforward, unchanged.
+
+        Overrides :meth:`LearningLaw.initial`.
+        """
+        return self.inner.initial(t, q_ref, qd_ref, qdd_ref)

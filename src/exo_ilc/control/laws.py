@@ -24,7 +24,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import butter, filtfilt, freqz
 
-from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_gain, as_number
+from exo_ilc.control.base import (
+    LawWrapper,
+    LearningLaw,
+    LearningUpdate,
+    TrialData,
+    as_gain,
+    as_number,
+)
 from exo_ilc.control.lifted import JointAnalysis, LiftedJoint
 from exo_ilc.errors import ExoIlcInputError
 
@@ -280,7 +287,7 @@ class PDType(PDD2):
         super().__init__(gp, gd, 0.0, n, name)
 
 
-class QFiltered(LinearLaw):
+class QFiltered(LinearLaw, LawWrapper):
     """``u+ = Q(inner update)`` with Q a zero-phase Butterworth low-pass (``filtfilt``).
 
     Parameters
@@ -293,7 +300,7 @@ class QFiltered(LinearLaw):
     """
 
     def __init__(self, inner: LearningLaw, cutoff_hz: float = 5.0, order: int = 2):
-        self.inner = inner
+        LawWrapper.__init__(self, inner)
         self.cutoff_hz = as_number("Q-filter cutoff_hz", cutoff_hz, 0.0, open_lo=True)
         self.order = int(as_number("Q-filter order", order, 1, 20))
         self.n = getattr(inner, "n", 3)
@@ -309,13 +316,6 @@ class QFiltered(LinearLaw):
         b, a = self._ba[dt]
         # Gustafsson initial conditions: no padding transients at the trial ends.
         return filtfilt(b, a, x, axis=0, method="gust")
-
-    def initial(self, t, q_ref, qd_ref, qdd_ref):
-        """The inner law's first feedforward, unchanged.
-
-        Overrides :meth:`LearningLaw.initial`.
-        """
-        return self.inner.initial(t, q_ref, qd_ref, qdd_ref)
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """The inner law's next feedforward through the zero-phase Q filter.

@@ -1,6 +1,7 @@
 """Wrappers around any learning law: anti-windup, forgetting, and a torque guard.
 
-Each takes a :class:`~exo_ilc.control.base.LearningLaw` and is one (:class:`LawWrapper`):
+Each takes a :class:`~exo_ilc.control.base.LearningLaw` and is one
+(:class:`~exo_ilc.control.base.LawWrapper`):
 
 * :class:`AntiWindup` -- no accumulation beyond what the actuators can deliver: the learned
   feedforward is projected onto it along the last trial (``mode="project"``, needs a torque
@@ -24,6 +25,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt
 
 from exo_ilc.control.base import (
+    LawWrapper,
     LearningLaw,
     LearningUpdate,
     TrialData,
@@ -41,37 +43,12 @@ from exo_ilc.control.torque_limits import (
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
-    "LawWrapper",
     "AntiWindup",
     "Forgetting",
     "TorqueGuard",
     "ANTI_WINDUP_MODES",
     "FORGETTING_MODES",
 ]
-
-
-class LawWrapper(LearningLaw):
-    """A law around another: its name, joints and first feedforward are the inner law's.
-
-    Parameters
-    ----------
-    inner : LearningLaw
-        The wrapped law.
-    """
-
-    def __init__(self, inner: LearningLaw):
-        if not callable(getattr(inner, "update", None)):
-            raise ExoIlcInputError(f"{type(self).__name__} wraps a law, got {inner!r}")
-        self.inner = inner
-        self.name = inner.name
-        self.n = getattr(inner, "n", None)
-
-    def initial(self, t, q_ref, qd_ref, qdd_ref):
-        """The wrapped law's first feedforward, unchanged.
-
-        Overrides :meth:`LearningLaw.initial`.
-        """
-        return self.inner.initial(t, q_ref, qd_ref, qdd_ref)
 
 
 ANTI_WINDUP_MODES = ("freeze", "project")

@@ -1,10 +1,12 @@
-"""The constrained QP step, checked after the solver: a solver stopped early never hands out a
-step whose predicted torque leaves the limits (checked here independently, through dense
-lifted matrices and the torque map), and a feasible step is left as the solver gave it."""
+"""The constrained QP step: its KKT conditions and a dense independent solution, and the check
+after the solver -- a solver stopped early never hands out a step whose predicted torque
+leaves the limits (checked here independently, through dense lifted matrices and the torque
+map), and a feasible step is left as the solver gave it."""
 
 import numpy as np
 import pytest
 from scipy.linalg import toeplitz
+from scipy.optimize import minimize
 
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.constrained import ConstrainedNormOptimal
@@ -125,3 +127,75 @@ def test_solver_settings_are_checked():
         ConstrainedNormOptimal(FB, 0.01, 10, None, margin=1.5)
     with pytest.raises(ExoIlcInputError, match="constrained norm-optimal r: 0"):
         LiftedQP(FB, 0.01, 10, r=0)
+
+
+def _tiny(seed=0, N=8):
+    rng = np.random.default_rng(seed)
+    fb = PDFeedback([4.0, 9.0], [2.0, 3.0])
+    M = rng.normal(size=(N, 2, 2))
+    A = M @ np.swapaxes(M, 1, 2) + np.eye(2)  # SPD per sample
+    c = rng.normal(size=(N, 2))
+    a = rng.normal(size=(N, 2)) * 2
+    e = rng.normal(size=(N, 2))
+    limit = np.abs(np.einsum("kij,kj->ki", A, a) + c).max(axis=0) * 0.6  # some rows active
+    return fb, TorqueMap(A, c, limit), a, e
+
+
+def test_qp_step_satisfies_kkt_and_matches_a_dense_solution():
+    fb, tmap, a, e = _tiny()
+    N, dt = 8, 0.05
+    qp = LiftedQP(fb, dt, N, q=1.0, r=0.1, eps_abs=1e-10, eps_rel=1e-10, max_iter=200000)
+    du, info = qp.solve(e, a, tmap, margin=1.0)
+    P, p, Acon, lo, hi, _ = qp.matrices(e, a, tmap, 1.0)
+    x, y = info["x"], info["y"]
+    Ax = Acon @ x
+    tol = 1e-6
+    # stationarity: P x + p + A^T y = 0
+    assert np.linalg.norm(P @ x + p + Acon.T @ y) <= tol * (1 + np.linalg.norm(p))
+    # primal feasibility
+    assert np.all(Ax >= lo - tol) and np.all(Ax <= hi + tol)
+    # dual feasibility + complementary slackness (OSQP: y > 0 at the upper bound, < 0 lower)
+    ineq = slice(qp.n_eq, None)
+    yi, Axi, loi, hii = y[ineq], Ax[ineq], lo[ineq], hi[ineq]
+    assert np.all(np.abs(yi[yi > tol] * (Axi[yi > tol] - hii[yi > tol])) <= tol)
+    assert np.all(np.abs(yi[yi < -tol] * (Axi[yi < -tol] - loi[yi < -tol])) <= tol)
+    assert np.all(np.abs(yi[(Axi < hii - 1e-4) & (Axi > loi + 1e-4)]) <= tol)
+    assert np.any(np.abs(yi) > 1e-3)  # some torque limit is active: a real test
+
+    # Independent: the dense lifted model (Toeplitz P_q, P_v) and SLSQP.
+    models = lifted_closed_loop(dt, fb.kp, fb.kv, N)
+    Pq = [m.dense() for m in models]
+    from scipy.linalg import toeplitz
+
+    Pv = [toeplitz(m.h_v, np.zeros(N)) for m in models]
+
+    def unpack(z):
+        return z.reshape(2, N).T
+
+    def cost(z):
+        d = unpack(z)
+        eq = np.stack([e[:, j] - Pq[j] @ d[:, j] for j in range(2)], axis=1)
+        return float((eq**2).sum() + 0.1 * (d**2).sum())
+
+    def torque(z):
+        d = unpack(z)
+        da = np.stack(
+            [d[:, j] - fb.kp[j] * Pq[j] @ d[:, j] - fb.kv[j] * Pv[j] @ d[:, j] for j in range(2)],
+            axis=1,
+        )
+        return tmap.torque(a + da)
+
+    cons = [
+        {"type": "ineq", "fun": lambda z: (tmap.limit - torque(z)).ravel()},
+        {"type": "ineq", "fun": lambda z: (tmap.limit + torque(z)).ravel()},
+    ]
+    ref = minimize(
+        cost,
+        np.zeros(2 * N),
+        constraints=cons,
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 1000},
+    )
+    assert ref.success
+    np.testing.assert_allclose(du, unpack(ref.x), atol=1e-5)
+    np.testing.assert_allclose(info["predicted_error"][:, 0], e[:, 0] - Pq[0] @ du[:, 0], atol=1e-7)

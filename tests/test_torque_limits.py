@@ -1,11 +1,13 @@
-"""Limit geometry: the projection of a feedforward onto the torque limits and a change bound
-(against a brute-force search in torque coordinates), and the count of samples over a limit."""
+"""Limit geometry: the projections onto the torque limits (by hand, by their KKT conditions,
+and with a change bound against a search in torque coordinates), conditional integration in
+torque coordinates, and the count of samples over a limit."""
 
 import numpy as np
 import pytest
 
 from exo_ilc.control.torque_limits import (
     TorqueMap,
+    hold_saturated_torques,
     project_feedforward,
     project_to_torque_limits,
     torque_excess,
@@ -70,3 +72,52 @@ def test_a_map_with_non_finite_entries_is_refused():
     A = np.ones((2, 1, 1))
     with pytest.raises(ExoIlcInputError, match="A and c must be finite"):
         TorqueMap(A, np.array([[np.nan], [0.0]]), [1.0])
+
+
+def test_projection_by_hand_and_kkt():
+    # one joint: A = 2, c = 1, limit 3; a = 2 gives tau = 5 -> clipped to 3 -> b = 1
+    tm = TorqueMap(np.full((1, 1, 1), 2.0), np.ones((1, 1)), [3.0])
+    assert project_to_torque_limits(np.array([[2.0]]), tm)[0, 0] == pytest.approx(1.0)
+    assert project_to_torque_limits(np.array([[0.5]]), tm)[0, 0] == pytest.approx(0.5)
+    # several joints: feasible, and no feasible point is nearer in the torque metric;
+    # KKT: the torque change is -(multiplier) on the active side only
+    tmap, rng = _map(3)
+    a = rng.normal(size=(40, 3)) * 3
+    b = project_to_torque_limits(a, tmap)
+    tb, ta = tmap.torque(b), tmap.torque(a)
+    assert np.all(np.abs(tb) <= tmap.limit + 1e-12)
+    lam = ta - tb  # = multiplier of |tau| <= limit in the torque metric
+    active = np.isclose(np.abs(tb), tmap.limit)
+    assert np.all(np.abs(lam[~active]) < 1e-12)
+    assert np.all(lam[active] * np.sign(tb[active]) >= -1e-12)  # pushes outward only
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        t = rng.uniform(-1, 1, tb.shape) * tmap.limit
+        assert (((t - ta) ** 2).sum(axis=1) >= ((tb - ta) ** 2).sum(axis=1) - 1e-12).all()
+
+
+def test_hold_saturated_torques_is_the_projection_onto_the_unwinding_half_spaces():
+    # Independent check: per sample, the result is feasible (no clipped joint's torque is
+    # pushed further), and no feasible step is nearer in the torque metric (random feasible
+    # points), and unclipped samples are untouched.
+    rng = np.random.default_rng(7)
+    N, n = 40, 3
+    M = rng.normal(size=(N, n, n))
+    A = M @ np.swapaxes(M, 1, 2) + 0.1 * np.eye(n)
+    step = rng.normal(size=(N, n))
+    sat = rng.random((N, n)) < 0.4
+    sat[:5] = False
+    sign = np.where(rng.random((N, n)) < 0.5, -1.0, 1.0)
+    out = hold_saturated_torques(step, A, sat, sign)
+    np.testing.assert_array_equal(out[:5], step[:5])
+    d_out = np.einsum("kij,kj->ki", A, out)
+    d_in = np.einsum("kij,kj->ki", A, step)
+    assert np.all((d_out * sign)[sat] <= 1e-12)  # nothing asks a clipped actuator for more
+    np.testing.assert_allclose(d_out[~sat], d_in[~sat], atol=1e-10)  # the rest is kept
+    pushing = sat & (d_in * sign > 0)
+    assert pushing.sum() > 10 and (sat & ~pushing).sum() > 10  # both cases occur
+    np.testing.assert_allclose(d_out[sat & ~pushing], d_in[sat & ~pushing], atol=1e-10)
+    for _ in range(200):  # feasible candidates are never nearer in the torque metric
+        cand = d_in + rng.normal(size=(N, n))
+        cand[sat & (cand * sign > 0)] *= -1
+        assert np.all(((cand - d_in) ** 2).sum(1) >= ((d_out - d_in) ** 2).sum(1) - 1e-12)

@@ -1,6 +1,8 @@
-"""The torque guard around a law: never a feedforward over a limit, never a refusal, and an
-optional bound on the change of feedforward torque between two trials (checked here with the
-torque recomputed by Pinocchio's RNEA along the reference, as a session computes tau_ff)."""
+"""The wrappers around a law. The torque guard: never a feedforward over a limit, never a
+refusal, and an optional bound on the change of feedforward torque between two trials (checked
+with the torque recomputed by Pinocchio's RNEA along the reference, as a session computes
+tau_ff). Anti-windup through the coupling, on the fatigue scenario and in freeze mode; the
+forgetting option."""
 
 import numpy as np
 import pinocchio as pin
@@ -9,7 +11,7 @@ import pytest
 from exo_ilc.control.base import LearningUpdate, PDFeedback, TrialData
 from exo_ilc.control.laws import PDType
 from exo_ilc.control.torque_limits import TorqueMap, project_feedforward
-from exo_ilc.control.wrappers import TorqueGuard
+from exo_ilc.control.wrappers import AntiWindup, Forgetting, TorqueGuard
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
@@ -135,3 +137,112 @@ def test_feasible_is_the_projection_a_session_can_call(along_reference):
 def test_the_change_bound_is_checked(along_reference, value, message):
     with pytest.raises(ExoIlcInputError, match=message):
         TorqueGuard(PDType(1.0, 1.0), along_reference[2], max_change=value)
+
+
+def test_project_holds_the_torque_of_a_clipped_joint_through_the_coupling():
+    # Two coupled joints, one sample: joint 0's torque was clipped at +limit in the last
+    # trial. The inner law's step raises joint 1's acceleration only, which through the
+    # off-diagonal of A asks joint 0 for more torque; u_ff + step is still well inside the
+    # projection's box, so the projection alone lets it through (windup through the
+    # coupling). With anti-windup the torque change of joint 0 is zero, joint 1's is kept.
+    A = np.broadcast_to(np.array([[2.0, 0.8], [0.8, 1.0]]), (3, 2, 2))
+    tmap = TorqueMap(A, np.zeros((3, 2)), [10.0, 10.0])
+    t = np.array([0.0, 0.1, 0.2])
+    z = np.zeros((3, 2))
+    u_ff = np.full((3, 2), 0.5)
+    tau = np.full((3, 2), 0.2)
+    tau[0, 0] = 1.0  # sample 0: joint 0 at its (last trial's) limit
+    sat = np.zeros((3, 2), bool)
+    sat[0, 0] = True
+    trial = TrialData(t, z, z, z, u_ff + 0.2, u_ff, z, z, z, tau=tau, saturated=sat)
+
+    def law(delta):
+        class Step:
+            name = "step"
+            n = 2
+
+            def initial(self, *a):
+                return z
+
+            def update(self, tr):
+                return LearningUpdate(tr.u_ff + np.asarray(delta, float))
+
+        return AntiWindup(Step(), "project", lambda trial: tmap)
+
+    out = law([0.0, 1.0]).update(trial).u_ff
+    dtau = np.einsum("kij,kj->ki", A, out - u_ff)
+    assert dtau[0, 0] == pytest.approx(0.0, abs=1e-12)  # held (0.8 without the fix)
+    assert dtau[0, 1] == pytest.approx(1.0)  # joint 1's torque change kept
+    np.testing.assert_allclose(out[1:], u_ff[1:] + [0.0, 1.0])  # unclipped samples learn
+    # an unwinding step (less torque on joint 0) is let through unchanged
+    np.testing.assert_allclose(law([-1.0, 0.0]).update(trial).u_ff, u_ff + [-1.0, 0.0])
+
+
+def test_no_windup_on_fatigue_for_norm_optimal():
+    # The case the projection alone missed: norm_optimal on the fatigue scenario (limits
+    # falling 3 % a trial), 50 trials of the 5 s motion: its elbow feedforward grew 57 %
+    # over trials 25-50 (trial 50 against trials 1-10); with the torque-space hold it does
+    # not grow on any joint (measured ratios 0.91, 0.28, 0.11).
+    from exo_ilc.sim.compare import run_case
+
+    run = run_case("norm_optimal", "fatigue", 50).run
+    assert run.stopped is None
+    ff = run.records["peak_abs_feedforward"]
+    assert np.all(ff[-1] <= 1.05 * ff[:10].max(axis=0))
+
+
+def test_freeze_keeps_saturated_samples_unless_they_unwind():
+    N = 5
+    t = np.linspace(0, 0.4, N)
+    z = np.zeros((N, 1))
+    sat = np.zeros((N, 1), bool)
+    sat[1:3] = True
+    tau = np.ones((N, 1))
+    tau[2] = -1.0
+    trial = TrialData(t, z, z, z, z, np.full((N, 1), 5.0), z, z, z, tau=tau, saturated=sat)
+
+    class Step:
+        name = "step"
+        n = 1
+
+        def initial(self, *a):
+            return z
+
+        def update(self, tr):
+            return LearningUpdate(tr.u_ff + 1.0)
+
+    out = AntiWindup(Step()).update(trial).u_ff[:, 0]
+    # sample 1 saturated at +limit, step +1 would push further: frozen; sample 2 saturated
+    # at -limit, the +1 step unwinds: let through; the rest learn
+    np.testing.assert_array_equal(out, [6.0, 5.0, 6.0, 6.0, 6.0])
+    with pytest.raises(ExoIlcInputError, match="needs a torque map"):
+        AntiWindup(Step(), "project")
+
+
+def test_forgetting_leaves_slow_inputs_and_forgets_chatter():
+    N, dt = 2001, 1e-3
+    t = np.arange(N) * dt
+    slow = np.sin(2 * np.pi * 0.5 * t)[:, None]
+    chatter = ((-1.0) ** np.arange(N))[:, None]
+    z = np.zeros((N, 1))
+
+    class Keep:
+        name = "keep"
+
+        def initial(self, *a):
+            return z
+
+        def update(self, tr):
+            return LearningUpdate(tr.u_ff)
+
+    law = Forgetting(Keep(), rate=0.1, cutoff_hz=20.0)
+    trial = TrialData(t, z, z, z, z, slow + chatter, z, z, z)
+    out = law.update(trial).u_ff
+    low = law.update(TrialData(t, z, z, z, z, slow, z, z, z)).u_ff
+    np.testing.assert_allclose(low[50:-50], slow[50:-50], atol=1e-4)  # slow: kept
+    hf = out - low
+    np.testing.assert_allclose(hf[100:-100], 0.9 * chatter[100:-100], atol=1e-3)
+    leak = Forgetting(Keep(), rate=0.1, mode="all").update(trial).u_ff
+    np.testing.assert_allclose(leak, 0.9 * (slow + chatter))
+    with pytest.raises(ExoIlcInputError, match="rate"):
+        Forgetting(Keep(), rate=0.0)

@@ -59,12 +59,29 @@ def test_a_solver_stopped_early_never_leaves_the_limits(clipped_trial):
     law = ConstrainedNormOptimal(FB, ref.dt, ref.t.size, tmap, margin=0.995, solver=EARLY)
     up = law.update(data)
     info = law.last_info
-    assert "solved" in info["status"] and info["iterations"] == EARLY["max_iter"]
+    # over, it was solved again at a tighter tolerance, which stopped early as well
+    assert info["retried"] and info["iterations"] == 2 * EARLY["max_iter"]
+    assert "solved" in info["status"]
     assert info["limit_excess"].max() > 0.01  # the solver's own step was over (a real test)
     tau = _next_torque(data, tmap(data), up.u_ff, ref.dt)
     assert (np.abs(tau) > lim).sum() == 0  # not one sample over a limit
     assert np.all(np.abs(tau) <= 0.995 * lim + 1e-9)  # corrected samples keep the margin
     assert up.info["projected_samples"].sum() > 0
+
+
+def test_a_loose_step_over_the_limits_is_solved_again_tighter(clipped_trial):
+    arm, ref, lim, data = clipped_trial
+    tmap = ComputedTorqueMap(arm, lim)
+    loose = {"polishing": False, "eps_abs": 1e-2, "eps_rel": 1e-2}
+    law = ConstrainedNormOptimal(FB, ref.dt, ref.t.size, tmap, margin=0.995, solver=loose)
+    up = law.update(data)
+    info = law.last_info
+    # the loose answer was over; solved again (100 x tighter, polished), nothing to correct
+    assert info["retried"] and info["status"] == "solved"
+    assert info["projected_samples"].sum() == 0
+    assert (np.abs(_next_torque(data, tmap(data), up.u_ff, ref.dt)) > lim).sum() == 0
+    best = ConstrainedNormOptimal(FB, ref.dt, ref.t.size, tmap, margin=0.995).update(data)
+    np.testing.assert_allclose(up.u_ff, best.u_ff, atol=0.05 * np.abs(best.u_ff).max())
 
 
 def test_a_converged_step_is_left_as_the_solver_gave_it(clipped_trial):
@@ -115,7 +132,8 @@ def test_the_coupled_step_is_checked_on_its_own_model():
     x = np.einsum("kaib,ib->ka", G, du)
     dq, dv = x[:, :n], x[:, n:]
     tau = tmap.torque(a + du - fb.kp * dq - fb.kv * dv)
-    assert "solved" in info["status"] and info["limit_excess"].min() > 0.1  # it was over
+    assert info["retried"] and "solved" in info["status"]
+    assert info["limit_excess"].max() > 0.1  # the solver's step was over, after the retry too
     assert (np.abs(tau) > tmap.limit).sum() == 0
     assert np.all(np.abs(tau) <= 0.99 * tmap.limit + 1e-9)
 

@@ -79,9 +79,9 @@ class ConstrainedNormOptimal(LearningLaw):
         """Next trial's feedforward: the norm-optimal step within the torque limits.
 
         The predicted torque stays within ``margin`` of the actuator limits (an OSQP problem
-        on the lifted model); a solver's step over the limits is corrected on the model
-        (:meth:`~exo_ilc.control.qp.LiftedQP.enforce_limits`; ``info["projected_samples"]``
-        counts the corrected samples).
+        on the lifted model); a solver's step over the limits is solved again tighter and
+        what remains over is corrected on the model (:meth:`~exo_ilc.control.qp.LiftedQP.solve`;
+        ``info["projected_samples"]`` counts the corrected samples).
 
         Overrides :meth:`LearningLaw.update`.
 

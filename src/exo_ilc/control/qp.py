@@ -11,8 +11,14 @@ solver, on the model itself (the step simulated through the state equations, not
 solver's own state variables): OSQP's answer is feasible only to its tolerances, and when
 its polishing fails the unpolished iterate can leave the limits (measured: the first
 constrained update at N = 5001 on ``weak_actuators`` exceeded joint 1's 4 N m limit by up
-to 0.066 N m on 564 samples). A step over a limit is made feasible sample by sample
-(:meth:`LiftedQP.enforce_limits`).
+to 0.066 N m on 564 samples). A step over a limit is solved again at a 100 x tighter
+tolerance with polishing, warm-started where the solver stopped; what is then still over is
+made feasible sample by sample (:meth:`LiftedQP.enforce_limits`). Measured on that case
+(``weak_actuators``, 5 s at 1 kHz, trial 1's update): the unpolished step after 100
+iterations was 0.046 N m over joint 1's limit on 538 samples; solved again (375 more
+iterations, 3 s) it is within the limits with nothing left to correct, and trial 2's RMS
+error is 0.0233 / 0.0608 / 0.0194 rad against 0.0201 / 0.0615 / 0.0208 rad with the step that
+was over (correcting the unpolished step sample by sample alone: 0.0311 rad on joint 1).
 
 Why OSQP and not scipy: ``scipy.optimize`` has no sparse QP solver (``lsq_linear`` takes
 box bounds on the variables only; the torque limits are a banded polytope), and
@@ -32,6 +38,11 @@ from exo_ilc.control.torque_limits import LIMIT_RTOL, TorqueMap, torque_excess
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = ["LiftedQP"]
+
+
+def _solved(res) -> bool:
+    """Whether an OSQP result holds a usable (solved, finite) primal solution."""
+    return res.x is not None and "solved" in res.info.status and bool(np.all(np.isfinite(res.x)))
 
 
 class LiftedQP:
@@ -180,17 +191,20 @@ class LiftedQP:
         )
         self._vals = vals
         self._osqp = osqp.OSQP()
+        self._settings = {
+            "eps_abs": as_number("OSQP eps_abs", eps_abs, 0.0),
+            "eps_rel": as_number("OSQP eps_rel", eps_rel, 0.0),
+            "polishing": bool(polishing),
+        }
         self._osqp.setup(
             self._P,
             np.zeros(nv),
             self._Acsc,
             np.zeros(self.m),
             np.zeros(self.m),
-            eps_abs=as_number("OSQP eps_abs", eps_abs, 0.0),
-            eps_rel=as_number("OSQP eps_rel", eps_rel, 0.0),
             max_iter=int(as_number("OSQP max_iter", max_iter, 1, 1e9)),
             verbose=False,
-            polishing=bool(polishing),
+            **self._settings,
             warm_starting=True,
             adaptive_rho=True,
             scaling=10,
@@ -307,6 +321,10 @@ class LiftedQP:
         -----
         When OSQP does not solve, the step is zero (the last input, rebased on the applied
         torques, is kept); it is checked against the next trial's limits like any other.
+        A solved step whose predicted torque is over a limit is solved again at a 100 x
+        tighter tolerance with polishing, warm-started where the solver stopped
+        (``retried``; ``iterations`` counts both); what is then still over is corrected by
+        :meth:`enforce_limits`.
         """
         e, a = np.asarray(e, float), np.asarray(a, float)
         if e.shape != (self.N, self.n) or a.shape != e.shape:
@@ -316,16 +334,25 @@ class LiftedQP:
         if self._y is not None:
             self._osqp.warm_start(x=np.zeros(self.nv), y=self._y)
         res = self._osqp.solve(raise_error=False)
+        iterations, retried = res.info.iter, False
+        du = self._step(res)
+        predicted = None if tmap is None else self.predicted_torque(du, a, tmap, state)
+        if (
+            predicted is not None
+            and _solved(res)
+            and torque_excess(predicted[0], tmap.limit)[0].any()
+        ):
+            # Over a limit on the model: solved again at a 100 x tighter tolerance, polished,
+            # from where the solver stopped; what is still over is corrected below.
+            retry = self._tighter(res)
+            iterations, retried = iterations + retry.info.iter, True
+            if _solved(retry):
+                res, du = retry, self._step(retry)
+                predicted = self.predicted_torque(du, a, tmap, state)
         status = res.info.status
-        if res.x is None or not np.all(np.isfinite(res.x)) or "solved" not in status:
-            # No step rather than an unsolved one: the last input (rebased on the applied
-            # torques) is feasible, so keeping it is safe; the status says what happened.
-            self._y = None
-            x = np.zeros(self.nv)
-        else:
-            self._y = res.y.copy()
-            x = res.x * self._s
-        du = np.stack([x[self._iu(j)] for j in range(self.n)], axis=1)
+        # No step rather than an unsolved one (see Notes); the status says what happened.
+        self._y = res.y.copy() if _solved(res) else None
+        x = res.x * self._s if _solved(res) else np.zeros(self.nv)
         dq = np.stack([x[self._iq(j)] for j in range(self.n)], axis=1)
         info = {
             "solved": "solved" in status,
@@ -333,17 +360,38 @@ class LiftedQP:
             "x_scaled": res.x,
             "y": res.y,
             "status": status,
-            "iterations": res.info.iter,
+            "iterations": iterations,
+            "retried": retried,
             "predicted_error": e - dq,
             "limit_excess": np.zeros(self.n),
             "projected_samples": np.zeros(self.n, dtype=int),
         }
         if tmap is not None:
-            du, check = self.enforce_limits(du, a, tmap, margin, state)
+            du, check = self.enforce_limits(du, a, tmap, margin, state, predicted)
             info.update(check)
             if check["projected_samples"].any():
                 info["predicted_error"] = e - check["dq"]
         return du, info
+
+    def _step(self, res) -> np.ndarray:
+        """The feedforward change (N, n) of an OSQP result (zero when it did not solve)."""
+        if not _solved(res):
+            return np.zeros((self.N, self.n))
+        x = res.x * self._s
+        return np.stack([x[self._iu(j)] for j in range(self.n)], axis=1)
+
+    def _tighter(self, res):
+        """OSQP again from ``res``, tolerances 100 x tighter and polished; settings restored."""
+        tight = {
+            "eps_abs": self._settings["eps_abs"] / 100,
+            "eps_rel": self._settings["eps_rel"] / 100,
+        }
+        self._osqp.update_settings(**tight, polishing=True)
+        self._osqp.warm_start(x=res.x, y=res.y)
+        try:
+            return self._osqp.solve(raise_error=False)
+        finally:
+            self._osqp.update_settings(**self._settings)
 
     def state_matrices(self, state=None) -> tuple[np.ndarray, np.ndarray]:
         """The model's state equations ``x[k+1] = Phi_k x[k] + Gamma_k du[k]``, ``x[0] = 0``.
@@ -423,7 +471,9 @@ class LiftedQP:
         tau = tmap.torque(a) + np.einsum("kij,kj->ki", tmap.A, du) + np.einsum("kij,kj->ki", S, x)
         return tau, x
 
-    def enforce_limits(self, du, a, tmap: TorqueMap, margin: float = 1.0, state=None):
+    def enforce_limits(
+        self, du, a, tmap: TorqueMap, margin: float = 1.0, state=None, predicted=None
+    ):
         """The step, made feasible when the model predicts a torque over a limit.
 
         The check: the step's predicted torque (:meth:`predicted_torque`) against the limits
@@ -447,6 +497,8 @@ class LiftedQP:
             Fraction of the limits a corrected sample is brought back to.
         state : tuple (A, B), optional
             The coupled model's matrices (``coupled=True``).
+        predicted : tuple of (N, n) and (N, 2n) arrays, optional
+            :meth:`predicted_torque` of ``du`` when the caller has it already.
 
         Returns
         -------
@@ -457,7 +509,7 @@ class LiftedQP:
             N m), ``projected_samples`` ((n,), samples corrected per joint) and ``dq``
             ((N, n), the predicted position change of the returned step).
         """
-        tau, x = self.predicted_torque(du, a, tmap, state)
+        tau, x = self.predicted_torque(du, a, tmap, state) if predicted is None else predicted
         samples, worst = torque_excess(tau, tmap.limit)
         n = self.n
         done = np.zeros(n, dtype=int)

@@ -66,7 +66,8 @@ class ConstrainedNormOptimal(LearningLaw):
         solver: dict | None = None,
     ):
         margin = as_number(f"{self.name} margin", margin, 0.0, 1.0, open_lo=True)
-        self.feedback, self.dt, self.N = feedback, float(dt), int(N)
+        dt = as_number(f"{self.name} dt", dt, 0.0, open_lo=True)
+        self.feedback, self.dt, self.N = feedback, dt, int(N)
         self.torque_map, self.margin = torque_map, margin
         self.n = feedback.kp.size
         settings = dict(solver or {})

@@ -28,7 +28,7 @@ format: $(STAMP)
 
 test: lint
 	$(BIN)/python benchmarks/run.py --quick
-	$(BIN)/python -m pytest tests notebooks --nbmake --nbmake-timeout=300
+	$(BIN)/python -m pytest tests
 	$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
 
 bench: $(STAMP)

@@ -10,14 +10,16 @@ from exo_ilc.errors import ExoIlcInputError
 
 
 def test_a_number_beyond_the_floats_range_is_one_line_not_an_overflow():
-    with pytest.raises(ExoIlcInputError, match=r"law.params.gp: 1000000000\.\.\. \(401 digits\)"):
+    with pytest.raises(
+        ExoIlcInputError, match="law.params.gp: an integer of 401 digits is too large"
+    ):
         check_number(10**400, "law.params.gp", 0.0, 1e6)
 
 
 def test_a_400_digit_gain_is_refused_by_the_law_parameters():
     with pytest.raises(ExoIlcInputError, match="law.params.gp"):
         check_params("pd_type", {"gp": 10**400}, 3)
-    with pytest.raises(ExoIlcInputError, match=r"law.params.gp\[?.*outside"):
+    with pytest.raises(ExoIlcInputError, match=r"law.params.gp: an integer of 401 digits"):
         check_params("pd_type", {"gp": [1.0, 2.0, -(10**400)]}, 3)
 
 

@@ -89,9 +89,9 @@ def test_reference_from_csv(tmp_path):
         ),
         (
             '[law]\ntype = "pd_type"\nparams = { gp = ' + "9" * 400 + " }\n",
-            r"law.params.gp: 9999999999\.\.\. \(400 digits\) is outside",
+            "law.params.gp: an integer of 400 digits is too large for a float",
         ),
-        ("[run]\nseed = " + "9" * 400 + "\n", r"run.seed: 9999999999\.\.\. \(400 digits\)"),
+        ("[run]\nseed = " + "9" * 400 + "\n", "run.seed: an integer of 400 digits is too large"),
     ],
 )
 def test_keys_the_run_would_ignore_or_cannot_hold_are_refused(tmp_path, text, match):

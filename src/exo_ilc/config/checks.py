@@ -11,12 +11,17 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 from collections.abc import Callable, Mapping
+
+import numpy as np
 
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
     "where",
+    "shown",
+    "to_float",
     "check_number",
     "number",
     "vector",
@@ -44,8 +49,46 @@ def where(path: tuple[str, ...]) -> str:
     return ".".join(path)
 
 
-def _range_text(lo: float, hi: float, open_lo: bool) -> str:
-    return f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
+def shown(value) -> str:
+    """A value for a one-line message: its repr, or its size when the repr is long.
+
+    Parameters
+    ----------
+    value : object
+
+    Examples
+    --------
+    >>> shown(10**400)
+    'an integer of 401 digits'
+    """
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        digits = len(str(abs(int(value))))
+        if digits > 20:
+            return f"an integer of {digits} digits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def to_float(value, name: str) -> float:
+    """One number as a Python float (NaN and infinities pass), else one line naming it.
+
+    Parameters
+    ----------
+    value : object
+        Ints, floats and NumPy scalars are numbers; bools and strings are not.
+    name : str
+        The key or parameter named in an error.
+
+    Returns
+    -------
+    float
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ExoIlcInputError(f"{name}: expected a number, got {shown(value)}")
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond the floats' range
+        raise ExoIlcInputError(f"{name}: {shown(value)} is too large for a float") from None
 
 
 def check_number(
@@ -55,50 +98,50 @@ def check_number(
     hi: float = math.inf,
     integer: bool = False,
     open_lo: bool = False,
+    open_hi: bool = False,
 ):
     """``value`` if it is a finite number in the range, else one line naming ``name``.
+
+    The one numeric check: scenario keys (:func:`number`), law parameters
+    (:class:`~exo_ilc.control.registry.Param`) and the laws' own arguments
+    (:func:`exo_ilc.control.base.as_number`) all come here.
 
     Parameters
     ----------
     value : object
-        As read from TOML (booleans are not numbers).
+        As read from TOML or given in Python (booleans are not numbers).
     name : str
         The key named in an error.
     lo, hi : float
-        The allowed range (closed unless ``open_lo``).
+        The allowed range (closed unless ``open_lo`` / ``open_hi``).
     integer : bool
         Whether only integers are allowed.
-    open_lo : bool
-        Whether ``lo`` itself is excluded.
+    open_lo, open_hi : bool
+        Whether ``lo`` / ``hi`` themselves are excluded.
 
     Returns
     -------
     int or float
-        ``value`` unchanged.
+        ``value`` unchanged (a NumPy scalar as the Python number it holds).
 
     Examples
     --------
-    >>> check_number(10**400, "law.params.gp", 0.0, 1e6)
+    >>> check_number(10**400, "gp", 0.0, 1e6)
     Traceback (most recent call last):
     ...
-    exo_ilc.errors.ExoIlcInputError: law.params.gp: 1000000000... (401 digits) is outside [0, 1e+06]
+    exo_ilc.errors.ExoIlcInputError: gp: an integer of 401 digits is too large for a float
     """
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        if type(value).__module__ == "numpy" and hasattr(value, "item"):
-            return check_number(value.item(), name, lo, hi, integer, open_lo)
-        raise ExoIlcInputError(f"{name}: expected a number, got {value!r}")
-    if integer and not isinstance(value, int):
-        raise ExoIlcInputError(f"{name}: expected an integer, got {value!r}")
-    try:
-        as_float = float(value)
-    except OverflowError:  # an integer beyond the floats' range
-        as_float = math.inf if value > 0 else -math.inf
-    bad = not math.isfinite(as_float) or as_float < lo or as_float > hi
-    if bad or (open_lo and as_float == lo):
-        shown = repr(value)
-        if len(shown) > 20:
-            shown = f"{shown[:10]}... ({len(shown)} digits)"
-        raise ExoIlcInputError(f"{name}: {shown} is outside {_range_text(lo, hi, open_lo)}")
+    as_float = to_float(value, name)
+    if isinstance(value, np.generic):
+        value = value.item()
+    if integer and not isinstance(value, numbers.Integral):
+        raise ExoIlcInputError(f"{name}: expected an integer, got {shown(value)}")
+    if not math.isfinite(as_float):
+        raise ExoIlcInputError(f"{name}: {shown(value)} is not finite")
+    outside = as_float < lo or as_float > hi
+    if outside or (open_lo and as_float == lo) or (open_hi and as_float == hi):
+        rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
+        raise ExoIlcInputError(f"{name}: {shown(value)} is outside {rng}")
     return value
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from exo_ilc.config import checks
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -38,16 +39,6 @@ __all__ = [
     "as_integer",
     "as_gain",
 ]
-
-
-def _shown(value) -> str:
-    """A value for a one-line message: its repr, or its size when the repr is long."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
-        digits = len(str(abs(int(value))))
-        if digits > 20:
-            return f"an integer of {digits} digits"
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def to_float(name: str, value) -> float:
@@ -73,12 +64,7 @@ def to_float(name: str, value) -> float:
         When ``value`` is not a real number or too large for a float (e.g. an integer of
         400 digits).
     """
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ExoIlcInputError(f"{name}: expected a number, got {_shown(value)}")
-    try:
-        return float(value)
-    except OverflowError:
-        raise ExoIlcInputError(f"{name}: {_shown(value)} is too large for a float") from None
+    return checks.to_float(value, name)
 
 
 def as_number(
@@ -92,8 +78,8 @@ def as_number(
 ) -> float:
     """A law parameter as a finite float within ``[lo, hi]``; one line naming it otherwise.
 
-    The one numeric check of law parameters: the laws call it wherever they turn a
-    parameter into a float, and the law registry on the values a configuration gives.
+    The laws call it wherever they turn a parameter into a float; it is the project's one
+    numeric check (:func:`exo_ilc.config.checks.check_number`), returning a float.
 
     Parameters
     ----------
@@ -120,13 +106,8 @@ def as_number(
     >>> as_number("r", 1e-5, 0.0, open_lo=True)
     1e-05
     """
-    x = to_float(name, value)
-    if not math.isfinite(x):
-        raise ExoIlcInputError(f"{name}: {_shown(value)} is not finite")
-    if x < lo or x > hi or (open_lo and x == lo) or (open_hi and x == hi):
-        rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
-        raise ExoIlcInputError(f"{name}: {_shown(value)} is outside {rng}")
-    return x
+    checked = checks.check_number(value, name, lo, hi, open_lo=open_lo, open_hi=open_hi)
+    return float(checked)
 
 
 def as_integer(name: str, value, lo: int, hi: int) -> int:
@@ -151,7 +132,9 @@ def as_integer(name: str, value, lo: int, hi: int) -> int:
     """
     ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
     if not ok or not lo <= value <= hi:
-        raise ExoIlcInputError(f"{name} must be an integer in [{lo}, {hi}], got {_shown(value)}")
+        raise ExoIlcInputError(
+            f"{name} must be an integer in [{lo}, {hi}], got {checks.shown(value)}"
+        )
     return int(value)
 
 

@@ -28,6 +28,7 @@ from exo_ilc.config.checks import check_number
 from exo_ilc.control.base import LearningLaw, PDFeedback
 from exo_ilc.control.lifted import lifted_closed_loop
 from exo_ilc.control.sgn_pdd2 import SgnPDD2
+from exo_ilc.control.wrappers import AntiWindup, Forgetting
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -156,7 +157,7 @@ class LawSpec:
         Providers it cannot run without (see :class:`LawContext`).
     self_limiting : bool
         Whether it keeps the commanded torques within the actuator limits by itself (it is
-        then never wrapped in :class:`~exo_ilc.control.constraints.AntiWindup`).
+        then never wrapped in :class:`~exo_ilc.control.wrappers.AntiWindup`).
     cohort_default : bool
         Whether ``exo-ilc cohort`` runs it when no ``--laws`` are given.
     session_default : bool
@@ -241,11 +242,11 @@ class LawWrappers:
     ----------
     forgetting_rate : float
         Fraction of the feedforward above ``forgetting_cutoff_hz`` forgotten per trial
-        (:class:`~exo_ilc.control.constraints.Forgetting`); 0 = off.
+        (:class:`~exo_ilc.control.wrappers.Forgetting`); 0 = off.
     forgetting_cutoff_hz : float
     anti_windup : {"project", "freeze", "off"}
         With saturating actuators, around every law that is not self-limiting
-        (:class:`~exo_ilc.control.constraints.AntiWindup`); "project" needs the
+        (:class:`~exo_ilc.control.wrappers.AntiWindup`); "project" needs the
         ``"trial_torque_map"`` provider and falls back to "freeze" without it.
     saturate : bool
         Whether the actuators saturate (no anti-windup otherwise).
@@ -295,12 +296,8 @@ class LawWrappers:
         LearningLaw
         """
         if self.forgetting_rate > 0:
-            from exo_ilc.control.constraints import Forgetting
-
             law = Forgetting(law, self.forgetting_rate, self.forgetting_cutoff_hz)
         if self.saturate and self.anti_windup != "off" and not spec.self_limiting:
-            from exo_ilc.control.constraints import AntiWindup
-
             tmap = context.providers.get("trial_torque_map")
             law = AntiWindup(law, self.anti_windup if tmap is not None else "freeze", tmap)
         return law

@@ -13,6 +13,7 @@ import numpy as np
 
 from exo_ilc.control.assist import AssistForgetting, AssistNormOptimal, AssistOptions
 from exo_ilc.control.base import PDFeedback
+from exo_ilc.control.constrained import ConstrainedNormOptimal
 from exo_ilc.control.laws import PDD2, NoLearning, PDType, PType, QFiltered
 from exo_ilc.control.lawspec import (
     REGISTRY,
@@ -237,10 +238,8 @@ register(
 )
 
 
-# --- constrained learning (control/constraints.py) ---
+# --- constrained learning (control/constrained.py) ---
 def _constrained(c: LawContext, p: dict):
-    from exo_ilc.control.constraints import ConstrainedNormOptimal
-
     tmap = c.providers.get("trial_torque_map")  # None: no limits, plain norm-optimal
     law = ConstrainedNormOptimal(
         c.feedback, c.dt, c.n_samples, tmap, q=p["q"], r=p["r"], margin=p["margin"]

@@ -23,10 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from exo_ilc.control.base import PDFeedback
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.rigid_body import ArmModel, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 
@@ -91,8 +90,7 @@ def required_torque(arm: ArmModel, q, qd, qdd) -> np.ndarray:
     -------
     (N, n) array
     """
-    model, data = arm.model, arm.model.createData()
-    return np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    return inverse_dynamics_along(arm, q, qd, qdd)
 
 
 def _excess(t, x, lo, hi, quantity, source, names, out):

@@ -33,7 +33,7 @@ from exo_ilc.control.ltv import LTVLifted
 from exo_ilc.control.newton import LearnedModel
 from exo_ilc.dynamics.identification import Identification, PatientIdentifier
 from exo_ilc.dynamics.linearize import closed_loop_jacobians
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plants import NonlinearPlant, StateBound
@@ -183,13 +183,8 @@ class _Learned(LearnedModel):
         """
         o = self._owner
         ref = o.reference
-        P, C = self._patient.model, self._controller.model
-        Pd, Cd = P.createData(), C.createData()
-        u = np.empty_like(ref.q)
-        for k in range(ref.t.size):
-            tau = pin.rnea(P, Pd, ref.q[k], ref.qd[k], ref.qdd[k] - self._eta[k])
-            u[k] = pin.aba(C, Cd, ref.q[k], ref.qd[k], tau)
-        return u
+        tau = inverse_dynamics_along(self._patient, ref.q, ref.qd, ref.qdd - self._eta)
+        return forward_dynamics_along(self._controller, ref.q, ref.qd, tau)
 
 
 @dataclass

@@ -13,7 +13,6 @@ PACKAGE = Path(exo_ilc.__file__).parent
 MAX_LINES = 600
 #: Modules still over the limit, being split along their seams (this set only shrinks).
 OVER_LIMIT = {
-    "exo_ilc.control.constraints",
     "exo_ilc.io",
     "exo_ilc.session.session",
 }

@@ -17,12 +17,15 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.io.tables import MAX_SAMPLES, check_sample_count
 
-__all__ = ["Reference", "time_grid", "quintic_coefficients"]
+__all__ = ["Reference", "time_grid", "quintic_coefficients", "MAX_SAMPLES"]
 
 
 def time_grid(duration: float, dt: float) -> np.ndarray:
     """Uniform grid 0, dt, ..., T; ``T / dt`` must be an integer (within 1e-9).
+
+    At most :data:`~exo_ilc.io.MAX_SAMPLES` samples, checked before the grid is allocated.
 
     Parameters
     ----------
@@ -36,6 +39,7 @@ def time_grid(duration: float, dt: float) -> np.ndarray:
     if not (math.isfinite(dt) and 0 < dt <= duration / 2):
         raise ExoIlcInputError(f"sample time dt must be in (0, T/2], got {dt!r}")
     steps = duration / dt
+    check_sample_count(f"T = {duration:g} s at dt = {dt:g} s", steps + 1)
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise ExoIlcInputError(f"T = {duration} is not a whole number of samples dt = {dt}")
     return np.linspace(0.0, duration, int(round(steps)) + 1)
@@ -60,6 +64,7 @@ def _check_grid(t) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 6:
         raise ExoIlcInputError("reference time grid must be 1-D with at least 6 samples")
+    check_sample_count("reference time grid", t.size)
     steps = np.diff(t)
     if not np.allclose(steps, steps[0], rtol=1e-9, atol=0) or steps[0] <= 0:
         raise ExoIlcInputError("reference time grid must be uniform and ascending")

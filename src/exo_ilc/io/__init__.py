@@ -15,16 +15,19 @@ from __future__ import annotations
 from exo_ilc.io.atomic import atomic_write_bytes, captured_stderr_fd, fsync_directory
 from exo_ilc.io.run_folder import RUN_MARKER, RunFolder, open_run_folder, read_run_marker
 from exo_ilc.io.tables import (
+    MAX_SAMPLES,
     MAX_TABLE_BYTES,
     TRIAL_OPTIONAL,
     TRIAL_REQUIRED,
     Table,
+    check_sample_count,
     csv_bytes,
     read_csv_table,
     read_opensim,
     read_reference_file,
     read_text_table,
     read_trial_csv,
+    table_text,
 )
 from exo_ilc.io.trajectories import (
     TRAJECTORIES,
@@ -48,6 +51,9 @@ __all__ = [
     "open_run_folder",
     "read_run_marker",
     "MAX_TABLE_BYTES",
+    "MAX_SAMPLES",
+    "check_sample_count",
+    "table_text",
     "Table",
     "read_text_table",
     "read_csv_table",

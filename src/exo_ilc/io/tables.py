@@ -17,6 +17,9 @@ from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
     "MAX_TABLE_BYTES",
+    "MAX_SAMPLES",
+    "check_sample_count",
+    "table_text",
     "Table",
     "read_text_table",
     "read_csv_table",
@@ -31,6 +34,10 @@ __all__ = [
 #: Largest table file read (bytes): a 10-minute trial at 1 kHz with every optional column is
 #: about 60 MB of text; anything larger is refused before it is read.
 MAX_TABLE_BYTES = 128 * 1024 * 1024
+
+#: Most samples a table (reference or trial) may hold: 16 minutes at 1 kHz. Checked before
+#: any array of that size is allocated (:func:`check_sample_count`).
+MAX_SAMPLES = 10**6
 
 #: Columns a trial CSV must have, and the optional ones (n = 3 joints).
 TRIAL_REQUIRED = ("t", "q1", "q2", "q3")
@@ -108,7 +115,52 @@ def _read_limited(path, max_bytes: int) -> bytes:
     return raw
 
 
-def _decode_text(path, raw: bytes) -> str:
+def check_sample_count(where, samples: int) -> None:
+    """Refuse more than :data:`MAX_SAMPLES` samples, before anything that large is allocated.
+
+    Parameters
+    ----------
+    where : str or path-like
+        What to name in the message (a file, ``--dt``).
+    samples : int or float
+        The number of samples asked for (a float such as T / dt + 1 is accepted).
+
+    Raises
+    ------
+    ExoIlcInputError
+        Over the limit.
+    """
+    if not samples <= MAX_SAMPLES:
+        raise ExoIlcInputError(
+            f"{where}: {float(samples):.4g} samples, over the limit of {MAX_SAMPLES:.0e} "
+            "(a longer sample time or a shorter motion)"
+        )
+
+
+def table_text(path, raw: bytes) -> str:
+    """The text of a table file's bytes, refusing what is not a complete text file.
+
+    A UTF-8 byte order mark (what spreadsheets write) is dropped.
+
+    Parameters
+    ----------
+    path : path-like
+        The file, for messages.
+    raw : bytes
+        Its content.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ExoIlcInputError
+        Empty, binary (NUL, non-UTF-8, control characters), or truncated (the last line lacks
+        its newline).
+    """
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
     if not raw:
         raise ExoIlcInputError(f"{path}: empty file")
     nul = raw.find(b"\0")
@@ -132,7 +184,25 @@ def _decode_text(path, raw: bytes) -> str:
     return text
 
 
+def _strip_trailing(lines: list) -> list:
+    """``lines`` without the blank and ``#`` comment lines at its end."""
+    end = len(lines)
+    while end and (not lines[end - 1].strip() or lines[end - 1].lstrip().startswith("#")):
+        end -= 1
+    return lines[:end]
+
+
+def _is_numbers(fields) -> bool:
+    try:
+        [float(f) for f in fields]
+    except ValueError:
+        return False
+    return True
+
+
 def _parse_rows(path, lines, first_line: int, columns, split) -> np.ndarray:
+    lines = _strip_trailing(lines)
+    check_sample_count(path, len(lines))
     m = len(columns)
     rows = []
     for i, line in enumerate(lines):
@@ -202,17 +272,24 @@ def read_text_table(path, max_bytes: int = MAX_TABLE_BYTES) -> str:
         Missing, over the size limit, empty, binary (NUL, non-UTF-8, control characters), or
         truncated (the last line lacks its newline).
     """
-    return _decode_text(path, _read_limited(path, max_bytes))
+    return table_text(path, _read_limited(path, max_bytes))
 
 
 def read_csv_table(
-    path, required, optional=(), max_bytes: int = MAX_TABLE_BYTES, text: str | None = None
+    path,
+    required,
+    optional=(),
+    max_bytes: int = MAX_TABLE_BYTES,
+    text: str | None = None,
+    headerless: bool = False,
 ) -> Table:
     """Read a comma-separated table with a header line of column names.
 
-    Lines starting with ``#`` before the header are comments. Every data line must have one
-    number per column; ``nan``/``inf`` are refused with the line and column named, and so is
-    a time column ``t`` that does not increase.
+    Lines starting with ``#`` before the header are comments, and so are blank and ``#``
+    lines after the last data line. Every data line must have one number per column;
+    ``nan``/``inf`` are refused with the line and column named, and so is a time column
+    ``t`` that does not increase. A UTF-8 byte order mark is accepted; more than
+    :data:`MAX_SAMPLES` data lines are refused before they are parsed.
 
     Parameters
     ----------
@@ -224,6 +301,9 @@ def read_csv_table(
     max_bytes : int
     text : str, optional
         The file's text when already read (``path`` then only names it).
+    headerless : bool
+        Also accept a file without a header whose lines hold exactly the ``required``
+        columns, in that order (the first line is then numbers, not names).
 
     Returns
     -------
@@ -238,7 +318,17 @@ def read_csv_table(
         k += 1
     if k == len(lines):
         raise ExoIlcInputError(f"{path}: no header line (expected {','.join(required)})")
-    columns = tuple(c.strip() for c in lines[k].split(","))
+    fields = lines[k].split(",")
+    if headerless and _is_numbers(fields):
+        if len(fields) != len(required):
+            raise ExoIlcInputError(
+                f"{path}: line {k + 1}: {len(fields)} numbers and no header line; a file "
+                f"without a header has exactly the columns {','.join(required)}"
+            )
+        columns = tuple(required)
+        data = _parse_rows(path, lines[k:], k + 1, columns, lambda ln: ln.split(","))
+        return _checked(Table(columns, data, k + 1, str(path)))
+    columns = tuple(c.strip() for c in fields)
     allowed = set(required) | set(optional)
     for c in columns:
         if c not in allowed:
@@ -254,9 +344,12 @@ def read_csv_table(
             f"{','.join(columns)}; required: {','.join(required)})"
         )
     data = _parse_rows(path, lines[k + 1 :], k + 2, columns, lambda ln: ln.split(","))
-    table = Table(columns, data, k + 2, str(path))
+    return _checked(Table(columns, data, k + 2, str(path)))
+
+
+def _checked(table: Table) -> Table:
     _check_finite_table(table)
-    if "t" in columns:
+    if "t" in table.columns:
         _check_ascending(table)
     return table
 
@@ -312,10 +405,7 @@ def read_opensim(path, max_bytes: int = MAX_TABLE_BYTES) -> tuple[Table, bool]:
     dup = sorted({c for c in columns if columns.count(c) > 1})
     if dup:
         raise ExoIlcInputError(f"{path}: line {end + 2}: column {dup[0]!r} appears twice")
-    body = [ln for ln in lines[end + 2 :]]
-    while body and not body[-1].strip():
-        body.pop()
-    data = _parse_rows(path, body, end + 3, columns, split)
+    data = _parse_rows(path, lines[end + 2 :], end + 3, columns, split)
     for key, got in (("nrows", data.shape[0]), ("ncolumns", data.shape[1])):
         if key in header:
             try:
@@ -350,12 +440,16 @@ def _opensim_columns(path, table: Table, columns) -> list[tuple[str, float]]:
     out = []
     for c in columns:
         sign = -1.0 if c.startswith("-") else 1.0
-        name = c.lstrip("+-")
+        name = c[1:] if c[:1] in "+-" else c
+        if not name or name[0] in "+-":
+            raise ExoIlcInputError(f"--columns: {c!r} is not a column name with one optional sign")
         if name not in names:
             raise ExoIlcInputError(
                 f"{path}: no column {name!r} (has {', '.join(names[:12])}"
                 f"{', ...' if len(names) > 12 else ''})"
             )
+        if any(name == other for other, _ in out):
+            raise ExoIlcInputError(f"--columns: column {name!r} is named for two joints")
         out.append((name, sign))
     return out
 
@@ -363,7 +457,8 @@ def _opensim_columns(path, table: Table, columns) -> list[tuple[str, float]]:
 def read_reference_file(path, columns=None, max_bytes: int = MAX_TABLE_BYTES):
     """A reference motion q_d(t) of three joints from a CSV or an OpenSim file.
 
-    * ``.csv``: header ``t,q1,q2,q3`` (s, rad), nothing else.
+    * ``.csv``: header ``t,q1,q2,q3`` (s, rad), nothing else; or the same four columns
+      without a header line.
     * ``.mot`` / ``.sto``: OpenSim; ``inDegrees=yes`` converts to rad. Columns are mapped to
       the joints by ``columns`` (three names in the order q1, q2, q3, a leading ``-`` flips
       the sign); default: columns named ``q1, q2, q3`` if present, else the file's coordinate
@@ -398,12 +493,14 @@ def read_reference_file(path, columns=None, max_bytes: int = MAX_TABLE_BYTES):
         raise ExoIlcInputError(f"{path}: --columns applies to OpenSim .mot/.sto files only")
     if suffix != ".csv":
         raise ExoIlcInputError(f"{path}: a reference is a .csv, .mot or .sto file")
-    table = read_csv_table(path, ("t", "q1", "q2", "q3"), (), max_bytes)
+    table = read_csv_table(path, ("t", "q1", "q2", "q3"), (), max_bytes, headerless=True)
     return table.column("t").copy(), table.data[:, 1:4].copy()
 
 
 def read_trial_csv(path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = None) -> Table:
     """A recorded trial: columns ``t,q1,q2,q3`` and optionally ``qd*, qdd*, tau*, u*``.
+
+    A file without a header line holds exactly ``t,q1,q2,q3``.
 
     Optional signals come in complete groups (``qd1,qd2,qd3`` or none of them).
 
@@ -419,7 +516,9 @@ def read_trial_csv(path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = No
     Table
         Time ascending, every value finite.
     """
-    table = read_csv_table(path, TRIAL_REQUIRED, TRIAL_OPTIONAL, max_bytes, text=text)
+    table = read_csv_table(
+        path, TRIAL_REQUIRED, TRIAL_OPTIONAL, max_bytes, text=text, headerless=True
+    )
     for prefix in ("qd", "qdd", "tau", "u"):
         have = [table.has(f"{prefix}{j}") for j in (1, 2, 3)]
         if any(have) and not all(have):

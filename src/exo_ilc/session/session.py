@@ -32,34 +32,43 @@ passes on any providers given to :meth:`Session.open` / :meth:`Session.create`.
 
 from __future__ import annotations
 
-import datetime as _dt
-import hashlib
-import json
 import math
-import os
-import shutil
-import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from exo_ilc.control.base import PDFeedback, TrialData
-from exo_ilc.control.registry import LawContext, check_params, make_law
-from exo_ilc.dynamics.identification import zero_phase_derivatives
+from exo_ilc.control.registry import LawContext, make_law
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import (
-    MAX_TABLE_BYTES,
-    csv_bytes,
-    read_csv_table,
-    read_reference_file,
-    read_text_table,
-    read_trial_csv,
-)
+from exo_ilc.io import read_csv_table, read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
-from exo_ilc.session.store import FORMAT, LOCK_WAIT, SessionStore
+from exo_ilc.session.create import plan_session, write_session
+from exo_ilc.session.formats import (
+    FEEDFORWARD_COLUMNS,
+    REFERENCE_COLUMNS,
+    Feedforward,
+    feedforward_bytes,
+    read_feedforward,
+    sha256_hex,
+    utc_now,
+)
+from exo_ilc.session.ingest import (
+    SessionLimits,
+    check_positions,
+    check_trial_values,
+    computed_torque,
+    growth_verdict,
+    on_grid,
+    torque_violation,
+    trial_data,
+    trial_summary,
+)
+from exo_ilc.session.providers import default_providers
+from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
+from exo_ilc.session.store import LOCK_WAIT, SessionStore
 
 __all__ = [
     "DEFAULT_LAW",
@@ -76,361 +85,14 @@ __all__ = [
 ]
 
 
-N = 3
-#: Columns of ``next_feedforward.csv`` (and of every ``feedforward/ff_*.csv``), exactly.
-FEEDFORWARD_COLUMNS = ("t", "u_ff1", "u_ff2", "u_ff3", "tau_ff1", "tau_ff2", "tau_ff3")
-#: Columns of ``DIR/reference.csv``: the session's reference with its derivatives.
-REFERENCE_COLUMNS = (
-    "t",
-    *(f"q{j}" for j in (1, 2, 3)),
-    *(f"qd{j}" for j in (1, 2, 3)),
-    *(f"qdd{j}" for j in (1, 2, 3)),
-)
-
-
 @dataclass(frozen=True)
-class SessionLimits:
-    """What a trial must satisfy and when a trial does not advance the session.
+class _Incoming:
+    """A trial file read and checked, not yet in the session."""
 
-    Attributes
-    ----------
-    growth_factor : float
-        A trial whose worst max |e| exceeds this factor times the best trial's does not
-        advance the session (default 2).
-    growth_floor : float
-        ... unless it is at or below this many rad (default 1e-3: a trial within the usual
-        tolerance is never refused for growth; the errors of a converged session chatter).
-    position_margin : float
-        Recorded positions may exceed the URDF's joint limits by this much (rad, default
-        0.05, about 3 degrees) before the trial is refused.
-    max_gap_samples : float
-        Longest allowed step between two recorded samples, in reference sample times
-        (default 5: 5 ms at 1 kHz).
-    rate_tolerance : float
-        A trial whose median step is within this fraction of the reference's (default 0.01)
-        counts as sampled at the reference's rate: samples that fall on the reference grid are
-        used as they are, others are interpolated linearly. Any other rate is resampled onto
-        the grid by cubic spline interpolation (``scipy.interpolate.make_interp_spline``,
-        k = 3) of every column.
-    max_file_bytes : int
-        Largest trial or reference file (default 128 MiB).
-    """
-
-    growth_factor: float = 2.0
-    growth_floor: float = 1e-3
-    position_margin: float = 0.05
-    max_gap_samples: float = 5.0
-    rate_tolerance: float = 0.01
-    max_file_bytes: int = MAX_TABLE_BYTES
-
-    def __post_init__(self):
-        if not (math.isfinite(self.growth_factor) and self.growth_factor >= 1):
-            raise ExoIlcInputError(f"growth_factor must be >= 1, got {self.growth_factor!r}")
-        for name in ("growth_floor", "position_margin", "rate_tolerance"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ExoIlcInputError(f"{name} must be >= 0, got {v!r}")
-        if not self.max_gap_samples >= 1:
-            raise ExoIlcInputError(f"max_gap_samples must be >= 1, got {self.max_gap_samples!r}")
-        if not int(self.max_file_bytes) > 0:
-            raise ExoIlcInputError("max_file_bytes must be positive")
-
-
-@dataclass(frozen=True)
-class Feedforward:
-    """A feedforward on the reference grid (the content of a feedforward CSV).
-
-    Attributes
-    ----------
-    t : (N,) array
-        s.
-    u_ff : (N, 3) array
-        rad/s^2.
-    tau_ff : (N, 3) array
-        N m.
-    name : str
-        Session-relative file it came from.
-    """
-
-    t: np.ndarray
-    u_ff: np.ndarray
-    tau_ff: np.ndarray
-    name: str = ""
-
-
-@dataclass(frozen=True)
-class AddResult:
-    """What :meth:`Session.add` did.
-
-    Attributes
-    ----------
-    trial : int
-        The trial's number in the session.
-    accepted : bool
-        Whether it advanced the session.
-    reason : str or None
-        Why not.
-    duplicate : bool
-        The same file (sha256) was already in the session; nothing changed.
-    record : dict
-        The trial's record.
-    file : str
-        Name of the file given.
-    """
-
-    trial: int
-    accepted: bool
-    reason: str | None
-    duplicate: bool
-    record: dict
-    file: str = ""
-
-    def message(self) -> str:
-        """One line for the terminal."""
-        r = self.record
-        if self.duplicate:
-            return (
-                f"{self.file or r['file']}: already in the session as trial {self.trial} "
-                "(same sha256); "
-                "nothing changed"
-            )
-        err = ", ".join(f"{x:.3g}" for x in r["max_abs_error"])
-        verdict = "accepted" if self.accepted else f"not accepted ({self.reason})"
-        return (
-            f"trial {self.trial} ({r['file']}): max |e| = {err} rad; {verdict}; "
-            f"next_feedforward.csv = {r['next_source']}"
-        )
-
-
-@dataclass(frozen=True)
-class TrialRow:
-    """One row of the status table (see :meth:`SessionStatus.table`).
-
-    Attributes
-    ----------
-    trial : int
-        Trial number (1-based).
-    file : str
-        The trial file's session-relative name.
-    sha256 : str
-        sha256 of the trial file as received (hex).
-    accepted : bool
-        Whether the trial was used for learning.
-    reason : str or None
-        Why it was not (None when accepted).
-    max_abs_error, rms_error : list of float
-        Per joint (rad).
-    peak_torque : list of float
-        Per joint max |tau| (N m).
-    torque_source : str
-        ``measured``, or how the torque was computed when the file had none.
-    next_source : str
-        What produced the feedforward issued after this trial.
-    """
-
-    trial: int
-    file: str
-    sha256: str
-    accepted: bool
-    reason: str | None
-    max_abs_error: list
-    rms_error: list
-    peak_torque: list
-    torque_source: str
-    next_source: str
-
-
-@dataclass
-class SessionStatus:
-    """The session's trials and what runs next.
-
-    Attributes
-    ----------
-    root : Path
-    law : str
-    trials : list of TrialRow
-    next_feedforward : str
-        Session-relative file the next trial runs.
-    next_source : str
-        Where it came from ("initial", an update, or a fallback).
-    tolerance : float
-        rad (for the figure).
-    """
-
-    root: Path
-    law: str
-    trials: list = field(default_factory=list)
-    next_feedforward: str = ""
-    next_source: str = ""
-    tolerance: float = 1e-3
-
-    @property
-    def best_trial(self) -> int | None:
-        """The trial with the smallest worst-joint max |e|."""
-        if not self.trials:
-            return None
-        return min(self.trials, key=lambda r: max(r.max_abs_error)).trial
-
-    def to_json(self) -> dict:
-        """The ``status --json`` document.
-
-        Its keys are ``trials`` (each with ``trial``, ``accepted``, ``max_abs_error`` ...),
-        ``next_feedforward`` and ``best_trial``.
-        """
-        return {
-            "session": str(self.root),
-            "law": self.law,
-            "trials": [asdict(r) for r in self.trials],
-            "next_feedforward": self.next_feedforward,
-            "next_source": self.next_source,
-            "best_trial": self.best_trial,
-        }
-
-    def table(self) -> str:
-        """The status table (Markdown)."""
-        lines = [
-            f"session {self.root} - law {self.law}",
-            "",
-            "| trial | file | max abs e1 | max abs e2 | max abs e3 (rad) | RMS e (rad) "
-            "| peak abs tau (N m) | result |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for r in self.trials:
-            rms = float(np.sqrt(np.mean(np.square(r.rms_error))))
-            tau = " / ".join(f"{x:.3g}" for x in r.peak_torque)
-            tau += "" if r.torque_source == "measured" else " (computed)"
-            result = "accepted" if r.accepted else f"rejected: {r.reason}"
-            e = " | ".join(f"{x:.3g}" for x in r.max_abs_error)
-            lines.append(f"| {r.trial} | {r.file} | {e} | {rms:.3g} | {tau} | {result} |")
-        if not self.trials:
-            lines.append("| - | (no trials yet) | | | | | | |")
-        lines += ["", f"next trial runs {self.next_feedforward}: {self.next_source}"]
-        return "\n".join(lines)
-
-    def figure(self):
-        """Figure of max |e| per joint per trial (log scale); rejected trials as crosses."""
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(7.5, 4.2), layout="constrained")
-        ax = fig.subplots()
-        if self.trials:
-            k = np.array([r.trial for r in self.trials])
-            err = np.array([r.max_abs_error for r in self.trials])
-            ok = np.array([r.accepted for r in self.trials])
-            names = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
-            for j in range(err.shape[1]):
-                ax.semilogy(k, err[:, j], "-", color=f"C{j}", lw=1, label=names[j])
-                ax.semilogy(k[ok], err[ok, j], "o", color=f"C{j}", ms=4)
-                if (~ok).any():
-                    ax.semilogy(k[~ok], err[~ok, j], "x", color="k", ms=7, mew=1.5)
-            if (~ok).any():
-                ax.plot([], [], "x", color="k", label="did not advance the session")
-            ax.set_xticks(k if k.size <= 20 else k[:: max(1, k.size // 10)])
-        ax.axhline(self.tolerance, color="k", ls="--", lw=1, label=f"{self.tolerance:g} rad")
-        ax.set_xlabel("trial")
-        ax.set_ylabel("max |e_i| over the trial (rad)")
-        ax.set_title(f"Error per trial - session {self.root.name!r}, law {self.law}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="small")
-        return fig
-
-    def save_figure(self, path: str | os.PathLike | None = None) -> Path:
-        """Write :meth:`figure` as PNG atomically (default ``DIR/status.png``).
-
-        Parameters
-        ----------
-        path : str or os.PathLike, optional
-            PNG file to write.
-        """
-        from exo_ilc.report.figures import save_figure
-
-        stem = Path(path).with_suffix("") if path else self.root / "status"
-        return save_figure(self.figure(), stem, formats=("png",))[0]
-
-
-def _sha256(raw: bytes) -> str:
-    return hashlib.sha256(raw).hexdigest()
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-def _feedforward_bytes(t, u_ff, tau_ff) -> bytes:
-    return csv_bytes(FEEDFORWARD_COLUMNS, np.column_stack([t, u_ff, tau_ff]))
-
-
-def read_feedforward(path: str | os.PathLike) -> Feedforward:
-    """Read a feedforward CSV (``next_feedforward.csv`` or ``feedforward/ff_*.csv``).
-
-    Parameters
-    ----------
-    path : path-like
-
-    Returns
-    -------
-    Feedforward
-    """
-    table = read_csv_table(path, FEEDFORWARD_COLUMNS)
-    d = table.data
-    return Feedforward(d[:, 0].copy(), d[:, 1:4].copy(), d[:, 4:7].copy(), Path(path).name)
-
-
-def _copy_urdf(src: Path, folder: Path) -> Path:
-    """Copy a URDF and the relative mesh files it names into ``folder`` (atomic writes)."""
-    from lxml import etree
-
-    from exo_ilc.io import atomic_write_bytes
-
-    raw = src.read_bytes()
-    try:
-        root = etree.fromstring(raw)
-    except etree.XMLSyntaxError as exc:
-        raise ExoIlcInputError(f"{src}: not valid XML: {exc}") from None
-    for mesh in root.iter("mesh"):
-        name = mesh.get("filename", "")
-        if not name or "://" in name or os.path.isabs(name):
-            continue
-        rel = Path(os.path.normpath(name))
-        if rel.parts and rel.parts[0] == "..":
-            raise ExoIlcInputError(f"{src}: mesh {name!r} lies outside the URDF's folder")
-        mesh_src = src.parent / rel
-        if mesh_src.is_file():
-            atomic_write_bytes(folder / rel, mesh_src.read_bytes())
-    return atomic_write_bytes(folder / "arm.urdf", raw)
-
-
-def default_providers(session: Session) -> dict:
-    """Sim-layer models every session offers its law, beside ``session_trials``.
-
-    ``"patient_model"``: the patient's arm identified from the session's trials (the
-    Newton-type laws, :class:`~exo_ilc.sim.patient_model.PatientModel`). A session's law is
-    built anew for every ``add`` (each command is its own process), so the model is warm-started
-    from every trial stored so far and the law's update then adds the new one. Adaptive
-    computed torque is refused: the exoskeleton's own controller holds that model, and a
-    session only hands it a feedforward.
-
-    Parameters
-    ----------
-    session : Session
-
-    Returns
-    -------
-    dict of str to callable
-    """
-    from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
-
-    def patient_model(feedback, adaptive: bool = False):
-        if adaptive:
-            raise ExoIlcInputError(
-                "a session cannot change the exoskeleton's computed-torque model: use "
-                "newton_ilc, whose learned model goes into the feedforward"
-            )
-        model = PatientModel(session.model, session.reference, feedback, PatientModelOptions())
-        model.warm_start(session.trials())
-        return model
-
-    return {"patient_model": patient_model}
+    path: Path
+    raw: bytes
+    sha: str
+    table: object
 
 
 class Session:
@@ -453,16 +115,49 @@ class Session:
     """
 
     def __init__(self, root, providers=None, wait: float = LOCK_WAIT):
+        wait = float(wait)
+        if not (math.isfinite(wait) and wait >= 0):
+            raise ExoIlcInputError(f"--wait must be a finite number >= 0, got {wait!r}")
         self.store = SessionStore(root)
         self.root = self.store.root
         self.meta = self.store.read_meta()
-        self.limits = SessionLimits(**self.meta["limits"])
-        self.wait = float(wait)
+        self.store.check_layout()
+        try:
+            self.limits = SessionLimits(**self.meta["limits"])
+        except TypeError as exc:
+            raise ExoIlcInputError(f"{self.store.meta_path}: damaged key 'limits': {exc}") from None
+        self.wait = wait
         self._providers = providers
         self._reference = None
         self._model = None
         self._law = None
         self._scenario = None
+
+    @classmethod
+    def from_parts(cls, store, meta, limits, wait, providers, model) -> Session:
+        """A session object for a folder being created (before ``session.json`` exists).
+
+        Parameters
+        ----------
+        store : SessionStore
+        meta : dict
+            The metadata about to be written.
+        limits : SessionLimits
+        wait : float
+        providers : mapping or callable or None
+        model : ArmModel
+            The session's arm.
+
+        Returns
+        -------
+        Session
+        """
+        session = cls.__new__(cls)
+        session.store, session.root, session.meta = store, store.root, meta
+        session.limits, session.wait, session._providers = limits, float(wait), providers
+        session._reference, session._model, session._law = None, model, None
+        session._scenario = None
+        return session
 
     # ------------------------------------------------------------------ creation
     @classmethod
@@ -500,14 +195,19 @@ class Session:
     ) -> Session:
         """Create a session folder and its first ``next_feedforward.csv``.
 
+        Everything is read and checked before the folder is touched
+        (:func:`~exo_ilc.session.create.plan_session`).
+
         Parameters
         ----------
         root : path-like
             A folder that does not exist yet or is empty.
         reference : path-like
-            ``t,q1,q2,q3`` CSV (s, rad) or OpenSim ``.mot``/``.sto``
-            (see :func:`exo_ilc.io.read_reference_file`). Its time is shifted to start at 0;
-            it must be uniformly sampled (steps equal to 1e-6 relative).
+            ``t,q1,q2,q3`` CSV (s, rad; with that header or without one) or OpenSim
+            ``.mot``/``.sto`` (see :func:`exo_ilc.io.read_reference_file`). Its time is
+            shifted to start at 0; it must be uniformly sampled (steps equal to 1e-6 relative)
+            and hold at most :data:`exo_ilc.io.MAX_SAMPLES` samples, on its own grid and
+            after ``dt``.
         law : str, optional
             A law of the registry. Default: the config file's ``[law] type`` when the file
             sets it, else :data:`DEFAULT_LAW`.
@@ -532,172 +232,22 @@ class Session:
         -------
         Session
         """
-        from exo_ilc.scenario import load_scenario
+        import shutil
 
         root = Path(root)
-        limits = limits or SessionLimits()
-        if urdf is not None and (body_mass is not None or height is not None or sex):
-            raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
-        if root.exists():
-            if not root.is_dir():
-                raise ExoIlcInputError(f"{root}: exists and is not a folder")
-            entries = {p.name for p in root.iterdir()}
-            if (root / "session.json").exists():
-                raise ExoIlcInputError(f"{root}: a session already exists there")
-            if entries and ".lock" not in entries:
-                raise ExoIlcInputError(f"{root}: exists and is not empty")
-        # Everything is read and checked before the folder is touched.
-        scenario = load_scenario(config)
-        user_law = None
-        config_raw = None
-        if config is not None:
-            config_raw = Path(config).read_bytes()
-            user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
-        name = law or user_law or DEFAULT_LAW
-        params = scenario.law_params if name == scenario.law_name else {}
-        check_params(name, params, N, "law.params")
-        ref_path = Path(reference)
-        ref_raw = ref_path.read_bytes() if ref_path.is_file() else None
-        t, q = read_reference_file(ref_path, columns, limits.max_file_bytes)
-        ref = _uniform_reference(ref_path, t, q, dt)
-        arm_cfg = scenario.config["arm"]
-        anthropometric = body_mass is not None or height is not None or bool(sex)
-        if urdf is None and arm_cfg["urdf"] and not anthropometric:
-            urdf = scenario._resolve(arm_cfg["urdf"])
-        if urdf is not None and not Path(urdf).is_file():
-            raise ExoIlcInputError(f"--urdf: file not found: {str(urdf)!r}")
-        sex = sex or arm_cfg["sex"] or None
-        table = "de_leva" if sex else arm_cfg["table"]
-        if table == "de_leva" and not sex:
-            raise ExoIlcInputError("arm.sex: de Leva's table needs --sex male|female")
-        params_arm = None
-        if urdf is None:
-            from exo_ilc.arm import arm_from_anthropometry
-
-            params_arm = arm_from_anthropometry(
-                arm_cfg["body_mass"] if body_mass is None else body_mass,
-                arm_cfg["height"] if height is None else height,
-                sex=sex,
-                table=table,
-            )
-        # ---- now write: lock file first (marks a session being created), session.json last
+        plan = plan_session(
+            root, reference, law, config, urdf, body_mass, height, sex, columns, dt, limits
+        )
         created = not root.exists()
         root.mkdir(parents=True, exist_ok=True)
         store = SessionStore(root)
         store.lock_path.touch(exist_ok=True)
         try:
-            return cls._write_new(
-                store,
-                wait,
-                ref,
-                ref_path,
-                ref_raw,
-                columns,
-                dt,
-                urdf,
-                params_arm,
-                config_raw,
-                scenario,
-                name,
-                params,
-                limits,
-                providers,
-            )
+            return write_session(cls, store, wait, plan, providers)
         except BaseException:
             if created and not store.meta_path.exists():
                 shutil.rmtree(root, ignore_errors=True)  # our own half-made folder
             raise
-
-    @classmethod
-    def _write_new(
-        cls,
-        store,
-        wait,
-        ref,
-        ref_path,
-        ref_raw,
-        columns,
-        dt,
-        urdf,
-        params_arm,
-        config_raw,
-        scenario,
-        name,
-        params,
-        limits,
-        providers,
-    ) -> Session:
-        from exo_ilc.io import atomic_write_bytes
-
-        root = store.root
-        with store.lock(wait):
-            if store.meta_path.exists():
-                raise ExoIlcInputError(f"{root}: a session already exists there")
-            store.clean_temporaries()
-            arm_dir = root / "arm"
-            if urdf is not None:
-                urdf_file = _copy_urdf(Path(urdf), arm_dir)
-                arm_source = f"URDF {Path(urdf).name}"
-            else:
-                from exo_ilc.urdf import write_arm_urdf
-
-                urdf_file = write_arm_urdf(params_arm, arm_dir / "arm.urdf")
-                arm_source = params_arm.source
-            from exo_ilc.dynamics.rigid_body import ArmModel
-
-            model = ArmModel.load(urdf_file)
-            if model.nq != N:
-                raise ExoIlcInputError(f"{urdf}: the arm needs {N} joints, has {model.nq}")
-            _check_reference_limits(ref_path, ref, model)
-            ref_sha = _sha256(ref_raw) if ref_raw is not None else ""
-            ref_input = f"inputs/reference-{ref_sha[:16]}{ref_path.suffix.lower()}"
-            atomic_write_bytes(root / ref_input, ref_raw)
-            config_input = None
-            if config_raw is not None:
-                config_input = f"inputs/config-{_sha256(config_raw)[:16]}.toml"
-                atomic_write_bytes(root / config_input, config_raw)
-            ref_table = np.column_stack([ref.t, ref.q, ref.qd, ref.qdd])
-            atomic_write_bytes(store.reference_path, csv_bytes(REFERENCE_COLUMNS, ref_table))
-            effort = scenario.config["nonlinear"].get("effort_limit") or []
-            meta = {
-                "format": FORMAT,
-                "created": _now(),
-                "law": name,
-                "law_params": params,
-                "reference": {
-                    "input": ref_input,
-                    "original": ref_path.name,
-                    "sha256": ref_sha,
-                    "columns": list(columns) if columns else None,
-                    "resampled_dt": dt,
-                    "samples": int(ref.t.size),
-                    "dt": ref.dt,
-                    "duration": ref.duration,
-                },
-                "config": config_input,
-                "arm": {"urdf": "arm/arm.urdf", "source": arm_source},
-                "effort_limit": list(map(float, effort)) or model.effort_limit.tolist(),
-                "limits": asdict(limits),
-                "tolerance": scenario.tolerance,
-                "initial_feedforward": store.feedforward_name(0),
-            }
-            session = cls.__new__(cls)
-            session.store, session.root, session.meta = store, root, meta
-            session.limits, session.wait, session._providers = limits, float(wait), providers
-            session._reference, session._model, session._law = None, model, None
-            session._scenario = None
-            law_obj = session.law
-            u0 = np.asarray(law_obj.initial(ref.t, ref.q, ref.qd, ref.qdd), float)
-            tau0 = session.tau_ff(u0)
-            bad = session._torque_violation(tau0)
-            if bad:
-                raise ExoIlcInputError(f"the first trial's feedforward is unsafe: {bad}")
-            store.put(meta["initial_feedforward"], _feedforward_bytes(ref.t, u0, tau0))
-            atomic_write_bytes(
-                store.meta_path, json.dumps(meta, indent=1, sort_keys=True).encode() + b"\n"
-            )
-            store.recover(meta, [])
-        return session
 
     # ------------------------------------------------------------------ the model
     @property
@@ -707,14 +257,19 @@ class Session:
             from exo_ilc.scenario import load_scenario
 
             cfg = self.meta.get("config")
-            self._scenario = load_scenario(self.root / cfg if cfg else None)
+            if cfg:
+                self.store.read_checked(cfg, self.meta.get("hashes", {}).get(cfg))
+            self._scenario = load_scenario(self.store.path(cfg) if cfg else None)
         return self._scenario
 
     @property
     def reference(self) -> Reference:
         """The session's reference (``DIR/reference.csv``)."""
         if self._reference is None:
-            table = read_csv_table(self.store.reference_path, REFERENCE_COLUMNS)
+            name = "reference.csv"
+            raw = self.store.read_checked(name, self.meta.get("hashes", {}).get(name))
+            path = self.store.reference_path
+            table = read_csv_table(path, REFERENCE_COLUMNS, text=table_text(path, raw))
             d = table.data
             self._reference = Reference(d[:, 0], d[:, 1:4], d[:, 4:7], d[:, 7:10], name="session")
         return self._reference
@@ -725,7 +280,9 @@ class Session:
         if self._model is None:
             from exo_ilc.dynamics.rigid_body import ArmModel
 
-            self._model = ArmModel.load(self.root / self.meta["arm"]["urdf"])
+            arm = self.meta["arm"]
+            self.store.read_checked(arm["urdf"], arm.get("sha256"))
+            self._model = ArmModel.load(self.store.path(arm["urdf"]))
         return self._model
 
     @property
@@ -801,28 +358,18 @@ class Session:
         (N, 3) array
             N m.
         """
-        import pinocchio as pin
-
         ref = self.reference
-        model = self.model.model
-        data = model.createData()
-        u_ff = np.asarray(u_ff, float)
-        return np.array(
-            [pin.rnea(model, data, q, qd, u) for q, qd, u in zip(ref.q, ref.qd, u_ff, strict=True)]
-        )
+        return computed_torque(self.model, ref.q, ref.qd, u_ff)
 
-    def _torque_violation(self, tau: np.ndarray) -> str | None:
-        if not np.all(np.isfinite(tau)):
-            return "tau_ff is not finite"
-        peak = np.abs(tau).max(axis=0)
-        over = np.flatnonzero(peak > self.effort_limit)
-        if not over.size:
-            return None
-        j = int(over[0])
-        return (
-            f"tau_ff{j + 1} peaks at {peak[j]:.3g} N m, over the effort limit "
-            f"{self.effort_limit[j]:.3g} N m"
-        )
+    def torque_violation(self, tau: np.ndarray) -> str | None:
+        """Why a feedforward's torque is unsafe (over the effort limits, not finite), or None.
+
+        Parameters
+        ----------
+        tau : (N, 3) array
+            N m.
+        """
+        return torque_violation(tau, self.effort_limit)
 
     # ------------------------------------------------------------------ reading
     def _state(self):
@@ -830,25 +377,38 @@ class Session:
         self.store.recover(self.meta, records)
         return records
 
+    def _read_feedforward(self, name: str, records: list[dict]) -> Feedforward:
+        sha = self.store.known_hashes(self.meta, records).get(name)
+        return read_feedforward(self.store.path(name), self.store.read_checked(name, sha))
+
     def records(self) -> list[dict]:
         """Every trial record (under the lock, after recovery)."""
         with self.store.lock(self.wait):
             return self._state()
 
     def trials(self) -> list[TrialData]:
-        """Every stored trial as the law sees it, oldest first."""
+        """Every stored trial as the law sees it, oldest first (each checked by its sha256)."""
         records = self.store.records()
-        return [self._trial_data(self._load_trial(r), r) for r in records]
+        return [
+            self._trial_data(
+                self._load_trial(r), self._read_feedforward(r["ran_feedforward"], records)
+            )
+            for r in records
+        ]
 
     def _load_trial(self, record):
-        path = self.store.trial_path(record["sha256"])
-        return read_trial_csv(path, self.limits.max_file_bytes)
+        name = f"trials/{record['sha256']}.csv"
+        raw = self.store.read_checked(name, record["sha256"])
+        path = self.store.path(name)
+        return read_trial_csv(path, text=table_text(path, raw))
 
     def next_feedforward(self) -> Feedforward:
         """The feedforward the next trial must run (``DIR/next_feedforward.csv``)."""
         with self.store.lock(self.wait):
-            self._state()
-            return read_feedforward(self.store.next_path)
+            records = self._state()
+            return self._read_feedforward(
+                self.store.current_feedforward(self.meta, records), records
+            )
 
     def status(self) -> SessionStatus:
         """The session's trials, one row each, and what runs next.
@@ -856,53 +416,25 @@ class Session:
         Returns
         -------
         SessionStatus
+
+        Notes
+        -----
+        Reading writes nothing when the session cannot be written (an archived, read-only
+        folder): a shared lock, or none without a lock file, and no recovery.
         """
-        with self.store.lock(self.wait):
-            records = self._state()
-        rows = [
-            TrialRow(
-                trial=r["trial"],
-                file=r["file"],
-                sha256=r["sha256"],
-                accepted=r["accepted"],
-                reason=r["reason"],
-                max_abs_error=r["max_abs_error"],
-                rms_error=r["rms_error"],
-                peak_torque=r["peak_torque"],
-                torque_source=r["torque_source"],
-                next_source=r["next_source"],
-            )
-            for r in records
-        ]
-        nxt = records[-1]["next_feedforward"] if records else self.meta["initial_feedforward"]
-        src = records[-1]["next_source"] if records else "the law's initial feedforward"
-        return SessionStatus(self.root, self.law_name, rows, nxt, src, tolerance=self._tolerance())
+        writable = self.store.writable()
+        with self.store.lock(self.wait, shared=not writable):
+            records = self._state() if writable else self.store.records()
+        return SessionStatus.from_records(
+            self.root, self.law_name, self.meta, records, self._tolerance()
+        )
 
     # ------------------------------------------------------------------ adding
-    def _trial_data(self, table, record_or_ff, how: list | None = None) -> TrialData:
+    def _trial_data(self, table, ran: Feedforward, how: list | None = None) -> TrialData:
         """A trial table on the reference grid as TrialData (u_ff = what it ran)."""
-        ref = self.reference
-        ran = record_or_ff if isinstance(record_or_ff, Feedforward) else None
-        if ran is None:
-            ran = read_feedforward(self.store.path(record_or_ff["ran_feedforward"]))
-        sig, method = _on_grid(table, ref, self.limits)
-        if how is not None:
-            how.append(method)
-        q = sig["q"]
-        qd, qdd = sig.get("qd"), sig.get("qdd")
-        if qd is None or qdd is None:  # measured derivatives: zero-phase Savitzky-Golay
-            _, qd_f, qdd_f = zero_phase_derivatives(ref.t, q)
-            qd = qd_f if qd is None else qd
-            qdd = qdd_f if qdd is None else qdd
-        u = sig.get("u")
-        if u is None:
-            u = ran.u_ff + self.feedback(ref.q - q, ref.qd - qd)
-        data = TrialData(ref.t, q, qd, qdd, u, ran.u_ff, ref.q, ref.qd, ref.qdd, tau=sig.get("tau"))
-        if data.tau is None:  # what the controller commanded (eq. 9; exact where nothing clipped)
-            data = replace(data, tau=self._commanded_torque(data))
-            if how is not None:
-                how.append("tau rebuilt as the commanded computed torque (eq. 9)")
-        return data
+        return trial_data(
+            table, self.reference, ran.u_ff, self.feedback, self.model, self.limits, how
+        )
 
     def add(self, trial_path) -> AddResult:
         """Ingest a recorded trial and write the next feedforward.
@@ -925,199 +457,131 @@ class Session:
         ExoIlcInputError
             One line naming the file, line/sample and column; nothing in the session changed.
         """
-        path = Path(trial_path)
+        return self.add_many([trial_path])[0]
+
+    def check_trial(self, trial_path) -> None:
+        """Validate a trial file as :meth:`add` would, without adding it.
+
+        Parameters
+        ----------
+        trial_path : path-like
+            Trial CSV.
+
+        Raises
+        ------
+        ExoIlcInputError
+            One line naming the file, line/sample and column.
+        """
+        self._incoming(Path(trial_path))
+
+    def _incoming(self, path: Path) -> _Incoming:
         text = read_text_table(path, self.limits.max_file_bytes)
         raw = text.encode()
-        sha = _sha256(raw)
+        table = read_trial_csv(path, text=text)
+        ref = self.reference
+        check_positions(table, self.model, self.limits, ref)
+        check_trial_values(table, self.limits, self.effort_limit)
+        on_grid(table, ref, self.limits)
+        return _Incoming(path, raw, sha256_hex(raw), table)
+
+    def add_many(self, trial_paths) -> list[AddResult]:
+        """Add several trial files: all are validated first, then added in order.
+
+        Parameters
+        ----------
+        trial_paths : sequence of path-like
+            Trial CSVs, in the order they were recorded.
+
+        Returns
+        -------
+        list of AddResult
+            One per file, in order.
+
+        Raises
+        ------
+        ExoIlcInputError
+            A file is refused: nothing was added, not even the files before it (the message
+            names the file and says so).
+        """
+        paths = [Path(p) for p in trial_paths]
+        incoming = []
+        for path in paths:
+            try:
+                incoming.append(self._incoming(path))
+            except ExoIlcInputError as exc:
+                if len(paths) == 1:
+                    raise
+                raise ExoIlcInputError(
+                    f"{exc}; nothing was added (the {len(paths)} files are checked before any "
+                    "is added)"
+                ) from None
+        results = []
         with self.store.lock(self.wait):
             records = self._state()
-            for r in records:
-                if r["sha256"] == sha:
-                    return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
-            table = read_trial_csv(path, text=text)
-            ran_name = self.store.current_feedforward(self.meta, records)
-            ran = read_feedforward(self.store.path(ran_name))
-            ref = self.reference
-            _check_positions(table, self.model, self.limits, ref)
-            how = []
-            data = self._trial_data(table, ran, how)
-            k = len(records) + 1
-            e = data.e
-            max_e = np.abs(e).max(axis=0)
-            rms_e = np.sqrt(np.mean(e**2, axis=0))
-            peak_tau = np.abs(data.tau).max(axis=0)
-            tau_src = "computed" if any(h.startswith("tau rebuilt") for h in how) else "measured"
-            worst = float(max_e.max())
-            reason = None
-            best = min(records, key=lambda r: max(r["max_abs_error"])) if records else None
-            lim = self.limits
-            if best is not None:
-                best_worst = max(best["max_abs_error"])
-                if worst > lim.growth_factor * best_worst and worst > lim.growth_floor:
-                    reason = (
-                        f"error grew to {worst:.3g} rad, over {lim.growth_factor:g} x the best "
-                        f"trial {best['trial']} ({best_worst:.3g} rad)"
-                    )
-            new_ff = None
-            if reason is None:
-                update = self.law.update(data)
-                u_next = np.asarray(update.u_ff, float)
-                if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
-                    reason = "the law's update is not finite"
-                else:
-                    tau_next = self.tau_ff(u_next)
-                    bad = self._torque_violation(tau_next)
-                    if bad:
-                        reason = f"update refused: {bad}"
-                    else:
-                        new_ff = _feedforward_bytes(ref.t, u_next, tau_next)
-            if new_ff is not None:
-                next_name = self.store.feedforward_name(k)
-                next_source = f"the {self.law_name} update of trial {k}"
-            else:
-                this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
-                b = min([*records, this], key=lambda r: max(r["max_abs_error"]))
-                next_name = b["ran_feedforward"]
-                next_source = f"fallback: the feedforward best trial {b['trial']} ran"
-            record = {
-                "trial": k,
-                "file": path.name,
-                "sha256": sha,
-                "bytes": len(raw),
-                "added": _now(),
-                "samples": int(table.data.shape[0]),
-                "columns": list(table.columns),
-                "grid": how[0],
-                "ran_feedforward": ran_name,
-                "accepted": reason is None,
-                "reason": reason,
-                "max_abs_error": max_e.tolist(),
-                "rms_error": rms_e.tolist(),
-                "peak_torque": peak_tau.tolist(),
-                "torque_source": tau_src,
-                "next_feedforward": next_name,
-                "next_source": next_source,
-            }
-            # Writes: content first (named by nothing yet), then the record (commit point),
-            # then what is derived from the records.
-            self.store.put_trial(sha, raw)
-            if new_ff is not None:
-                self.store.put(next_name, new_ff)
-            self.store.write_record(k, record)
-            self.store.recover(self.meta, [*records, record])
+            for item in incoming:
+                result = self._add_locked(item, records)
+                if not result.duplicate:
+                    records.append(result.record)
+                results.append(result)
+        return results
+
+    def _update(self, data: TrialData):
+        """The law's next feedforward bytes from a trial, or (None, why not)."""
+        ref = self.reference
+        update = self.law.update(data)
+        u_next = np.asarray(update.u_ff, float)
+        if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
+            return None, "the law's update is not finite"
+        tau_next = self.tau_ff(u_next)
+        bad = self.torque_violation(tau_next)
+        if bad:
+            return None, f"update refused: {bad}"
+        return feedforward_bytes(ref.t, u_next, tau_next), None
+
+    def _add_locked(self, item: _Incoming, records: list[dict]) -> AddResult:
+        """Add one checked trial (the lock held, ``records`` current)."""
+        path, table = item.path, item.table
+        for r in records:
+            if r["sha256"] == item.sha:
+                return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
+        ran_name = self.store.current_feedforward(self.meta, records)
+        ran = self._read_feedforward(ran_name, records)
+        how = []
+        data = self._trial_data(table, ran, how)
+        k = len(records) + 1
+        max_e = np.abs(data.e).max(axis=0)
+        reason = growth_verdict(records, float(max_e.max()), self.limits)
+        new_ff = None
+        if reason is None:
+            new_ff, reason = self._update(data)
+        if new_ff is not None:
+            next_name = self.store.feedforward_name(k)
+            next_source = f"the {self.law_name} update of trial {k}"
+        else:
+            this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
+            b = min([*records, this], key=lambda r: max(r["max_abs_error"]))
+            next_name = b["ran_feedforward"]
+            next_source = f"fallback: the feedforward best trial {b['trial']} ran"
+        hashes = self.store.known_hashes(self.meta, records)
+        record = {
+            "trial": k,
+            "file": path.name,
+            "sha256": item.sha,
+            "bytes": len(item.raw),
+            "added": utc_now(),
+            **trial_summary(table, data, how),
+            "ran_feedforward": ran_name,
+            "accepted": reason is None,
+            "reason": reason,
+            "next_feedforward": next_name,
+            "next_sha256": sha256_hex(new_ff) if new_ff is not None else hashes.get(next_name),
+            "next_source": next_source,
+        }
+        # Writes: content first (named by nothing yet), then the record (commit point),
+        # then what is derived from the records.
+        self.store.put_trial(item.sha, item.raw)
+        if new_ff is not None:
+            self.store.put(next_name, new_ff)
+        self.store.write_record(k, record)
+        self.store.recover(self.meta, [*records, record])
         return AddResult(k, reason is None, reason, False, record, path.name)
-
-    def _commanded_torque(self, data: TrialData) -> np.ndarray:
-        """Computed torque of eq. (9) the controller commanded: A^(q) u + n^(q, qd)."""
-        import pinocchio as pin
-
-        model = self.model.model
-        d = model.createData()
-        return np.array(
-            [pin.rnea(model, d, q, qd, u) for q, qd, u in zip(data.q, data.qd, data.u, strict=True)]
-        )
-
-
-# ---------------------------------------------------------------------- trial checks
-def _uniform_reference(path: Path, t, q, dt) -> Reference:
-    t = np.asarray(t, float) - float(t[0])
-    if t.size < 6:
-        raise ExoIlcInputError(f"{path}: a reference needs at least 6 samples, has {t.size}")
-    steps = np.diff(t)
-    mean = t[-1] / (t.size - 1)
-    worst = int(np.argmax(np.abs(steps - mean)))
-    if abs(steps[worst] - mean) > 1e-6 * mean:
-        raise ExoIlcInputError(
-            f"{path}: not uniformly sampled (step {worst + 1} is {steps[worst]:.9g} s, the mean "
-            f"{mean:.9g} s); resample it onto a uniform grid"
-        )
-    grid = np.arange(t.size) * mean
-    ref = Reference.from_arrays(grid, q, name=path.stem)
-    if dt is not None:
-        try:
-            ref = ref.resampled(float(dt))
-        except ExoIlcInputError as exc:
-            raise ExoIlcInputError(f"--dt: {exc}") from None
-    return ref
-
-
-def _check_reference_limits(path, ref: Reference, model) -> None:
-    lo, hi = model.model.lowerPositionLimit, model.model.upperPositionLimit
-    for j in range(N):
-        bad = np.flatnonzero((ref.q[:, j] < lo[j]) | (ref.q[:, j] > hi[j]))
-        if bad.size:
-            i = int(bad[0])
-            raise ExoIlcInputError(
-                f"{path}: sample {i} (t = {ref.t[i]:.6g} s), q{j + 1} = {ref.q[i, j]:.6g} rad "
-                f"is outside the joint's limits [{lo[j]:.4g}, {hi[j]:.4g}] rad"
-            )
-
-
-def _check_positions(table, model, limits: SessionLimits, ref: Reference) -> None:
-    lo0, hi0 = model.model.lowerPositionLimit, model.model.upperPositionLimit
-    lo, hi = lo0 - limits.position_margin, hi0 + limits.position_margin
-    t = table.column("t")
-    inside = (t >= -0.5 * ref.dt) & (t <= ref.duration + 0.5 * ref.dt)
-    for j in range(N):
-        q = table.column(f"q{j + 1}")
-        bad = np.flatnonzero(inside & ((q < lo[j]) | (q > hi[j])))
-        if bad.size:
-            i = int(bad[0])
-            raise ExoIlcInputError(
-                f"{table.source}: line {table.line_of(i)} (t = {t[i]:.6g} s), column q{j + 1}: "
-                f"{q[i]:.6g} rad is outside the joint's limits [{lo0[j]:.4g}, {hi0[j]:.4g}] rad "
-                f"+ {limits.position_margin:g} rad"
-            )
-
-
-_SIGNALS = ("q", "qd", "qdd", "tau", "u")
-
-
-def _on_grid(table, ref: Reference, limits: SessionLimits):
-    """Signals of a trial table on the reference grid, and how they got there."""
-    t = table.column("t")
-    dt, T = ref.dt, ref.duration
-    tol = 0.01 * dt
-    if t[0] > tol or t[-1] < T - tol:
-        raise ExoIlcInputError(
-            f"{table.source}: covers t = {t[0]:.6g} .. {t[-1]:.6g} s, the reference "
-            f"0 .. {T:.6g} s (a trial must cover the reference's duration)"
-        )
-    # the samples that matter: those in [0, T] and one on either side
-    lo = max(int(np.searchsorted(t, 0.0, side="right")) - 1, 0)
-    hi = min(int(np.searchsorted(t, T, side="left")) + 1, t.size)
-    tw = t[lo:hi]
-    steps = np.diff(tw)
-    if steps.size:
-        g = int(np.argmax(steps))
-        if steps[g] > limits.max_gap_samples * dt * (1 + 1e-9):
-            raise ExoIlcInputError(
-                f"{table.source}: line {table.line_of(lo + g + 1)}: a gap of {steps[g]:.6g} s "
-                f"after t = {tw[g]:.6g} s, longer than {limits.max_gap_samples:g} samples "
-                f"({limits.max_gap_samples * dt:.6g} s)"
-            )
-    groups = {
-        s: [table.columns.index(f"{s}{j}") for j in (1, 2, 3)]
-        for s in _SIGNALS
-        if table.has(f"{s}1")
-    }
-    median = float(np.median(steps)) if steps.size else dt
-    same_rate = abs(median - dt) <= limits.rate_tolerance * dt
-    out = {}
-    if same_rate and tw.size == ref.t.size and np.all(np.abs(tw - ref.t) <= 1e-9 * dt):
-        for s, cols in groups.items():
-            out[s] = table.data[lo:hi][:, cols].copy()
-        return out, "on the reference grid"
-    if same_rate:
-        for s, cols in groups.items():
-            block = table.data[lo:hi][:, cols]
-            out[s] = np.column_stack([np.interp(ref.t, tw, block[:, j]) for j in range(N)])
-        return out, f"interpolated linearly onto the reference grid (median step {median:.6g} s)"
-    from scipy.interpolate import make_interp_spline
-
-    if tw.size < 4:
-        raise ExoIlcInputError(f"{table.source}: too few samples ({tw.size}) to resample")
-    for s, cols in groups.items():
-        spline = make_interp_spline(tw, table.data[lo:hi][:, cols], k=3)
-        out[s] = spline(np.clip(ref.t, tw[0], tw[-1]))
-    return out, f"resampled from {1 / median:.6g} Hz by cubic spline"

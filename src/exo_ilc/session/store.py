@@ -11,7 +11,8 @@ Layout of a session folder ``DIR``::
     DIR/trials/<sha256>.csv         every trial file, unchanged, named by its sha256
     DIR/feedforward/ff_<k>.csv      the feedforward issued after trial k (k = 0: before trial 1)
     DIR/records/<k>.json            one record per trial, k = 000001, 000002, ...: the commit
-                                    point of ``add``
+                                    point of ``add``; it names the feedforward it issued and
+                                    that file's sha256
     DIR/next_feedforward.csv        a copy of the feedforward the last record names (derived)
     DIR/status.png                  the error per trial (derived, written by ``status``)
 
@@ -27,7 +28,14 @@ written file, and a SIGKILL at any instant leaves the old or the new state.
 
 Every command holds an exclusive ``fcntl.flock`` on ``DIR/.lock`` for its whole run; a second
 command waits up to a bounded time, then stops with :class:`SessionBusy`. The kernel releases
-the lock of a killed process.
+the lock of a killed process. A reader of a session it cannot write (an archived, read-only
+folder) takes a shared lock instead, or none when there is no lock file to open.
+
+Trust: every stored file is checked against the sha256 recorded for it when it is read
+(:meth:`SessionStore.read_checked`); every name a record or ``session.json`` holds must be a
+session-relative name of the layout above, and the session's folders must be real folders,
+not symbolic links, so nothing is read or written outside ``DIR``; records and
+``session.json`` are checked key by key (:mod:`exo_ilc.session.schema`).
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import re
@@ -43,18 +52,21 @@ from pathlib import Path
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
+from exo_ilc.session.schema import FORMAT, check_meta, check_name, check_record
 
 __all__ = [
     "FORMAT",
     "LOCK_WAIT",
+    "SUBFOLDERS",
     "SessionBusy",
     "SessionStore",
 ]
 
-#: Format tag of ``session.json``.
-FORMAT = "exo-ilc session 1"
 #: Default bounded wait for the lock (s).
 LOCK_WAIT = 30.0
+
+#: The session's folders; each must be a real folder inside ``DIR`` (never a symbolic link).
+SUBFOLDERS = ("records", "trials", "feedforward", "arm", "inputs")
 
 _RECORD = re.compile(r"^(\d{6})\.json$")
 
@@ -117,35 +129,128 @@ class SessionStore:
         return f"feedforward/ff_{k:06d}.csv"
 
     def path(self, name: str) -> Path:
-        """A session-relative name as a path.
+        """A session-relative name as a path, refused when it could lead outside ``DIR``.
+
+        Parameters
+        ----------
+        name : str
+            Session-relative name (checked by :func:`check_name`).
+
+        Raises
+        ------
+        ExoIlcInputError
+            ``name`` is not a plain relative name, or one of the folders on its way is a
+            symbolic link.
+        """
+        check_name(self.root, "name", name)
+        path = self.root
+        for part in name.split("/")[:-1]:
+            path = path / part
+            if path.is_symlink():
+                raise ExoIlcInputError(
+                    f"{path}: a symbolic link inside the session folder; a session's folders "
+                    "must be real folders"
+                )
+        return self.root / name
+
+    def check_layout(self) -> None:
+        """Refuse a session whose folders (:data:`SUBFOLDERS`) are symbolic links or files."""
+        for name in SUBFOLDERS:
+            p = self.root / name
+            if p.is_symlink():
+                raise ExoIlcInputError(
+                    f"{p}: a symbolic link inside the session folder; a session's folders "
+                    "must be real folders"
+                )
+            if p.exists() and not p.is_dir():
+                raise ExoIlcInputError(f"{p}: not a folder")
+
+    def read_checked(self, name: str, sha: str | None) -> bytes:
+        """The bytes of a stored file, checked against the sha256 recorded for it.
 
         Parameters
         ----------
         name : str
             Session-relative name.
+        sha : str or None
+            The recorded sha256 (hex); None for a file stored before hashes were recorded.
+
+        Raises
+        ------
+        ExoIlcInputError
+            Missing file, or content that does not match ``sha``: one line naming the file.
         """
-        return self.root / name
+        path = self.path(name)
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise ExoIlcInputError(f"{path}: not a regular file")
+        try:
+            raw = path.read_bytes()
+        except FileNotFoundError:
+            raise ExoIlcInputError(f"{path}: missing from the session folder") from None
+        if sha is not None and hashlib.sha256(raw).hexdigest() != sha:
+            raise ExoIlcInputError(
+                f"{path}: its content does not match the sha256 recorded for it (the file was "
+                "changed after the session stored it); restore it from a backup"
+            )
+        return raw
+
+    def known_hashes(self, meta: dict, records: list[dict]) -> dict:
+        """sha256 of every stored file the session recorded one for, by session-relative name.
+
+        Parameters
+        ----------
+        meta : dict
+            The session's metadata (its ``hashes``).
+        records : list of dict
+            The committed trial records (their ``next_sha256`` and trial ``sha256``).
+        """
+        out = dict(meta.get("hashes", {}))
+        for r in records:
+            out[f"trials/{r['sha256']}.csv"] = r["sha256"]
+            if r.get("next_sha256"):
+                out[r["next_feedforward"]] = r["next_sha256"]
+        return out
 
     # ------------------------------------------------------------------ lock
+    def writable(self) -> bool:
+        """Whether this process may write the session (its ``.lock`` opens for writing)."""
+        try:
+            os.close(os.open(self.lock_path, os.O_RDWR))
+        except FileNotFoundError:
+            return os.access(self.root, os.W_OK)
+        except OSError as exc:
+            if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+                return False
+            raise
+        return os.access(self.root, os.W_OK)
+
     @contextlib.contextmanager
-    def lock(self, wait: float = LOCK_WAIT):
-        """Hold the session's exclusive lock (bounded wait, then :class:`SessionBusy`).
+    def lock(self, wait: float = LOCK_WAIT, shared: bool = False):
+        """Hold the session's lock (bounded wait, then :class:`SessionBusy`).
 
         Parameters
         ----------
         wait : float
             Seconds to wait for another command to finish.
+        shared : bool
+            A reader's shared lock: ``.lock`` is opened read-only, and a folder without a
+            lock file it may not create (read-only) is read without one.
         """
+        fd = None
         try:
-            fd = os.open(self.lock_path, os.O_RDWR)
+            fd = os.open(self.lock_path, os.O_RDONLY if shared else os.O_RDWR)
         except FileNotFoundError:
+            if shared and (self.root / "session.json").is_file():
+                yield  # an archived copy without its lock file: nobody writes it
+                return
             raise ExoIlcInputError(f"{self.root}: not a session folder (no .lock)") from None
         try:
             deadline = time.monotonic() + max(0.0, float(wait))
             delay = 0.01
+            mode = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
             while True:
                 try:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    fcntl.flock(fd, mode | fcntl.LOCK_NB)
                     break
                 except OSError as exc:
                     if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
@@ -159,13 +264,16 @@ class SessionStore:
                 delay = min(0.2, delay * 1.5)
             yield
         finally:
-            os.close(fd)  # releases the lock
+            if fd is not None:
+                os.close(fd)  # releases the lock
 
     # ------------------------------------------------------------------ meta
     def read_meta(self) -> dict:
-        """``session.json`` (written once by ``new``)."""
+        """``session.json`` (written once by ``new``), checked key by key (:func:`check_meta`)."""
+        if self.meta_path.is_symlink():
+            raise ExoIlcInputError(f"{self.meta_path}: a symbolic link, not the session's file")
         try:
-            meta = json.loads(self.meta_path.read_text())
+            meta = json.loads(self.meta_path.read_bytes())
         except FileNotFoundError:
             raise ExoIlcInputError(
                 f"{self.root}: not a session (no session.json; create it with "
@@ -173,11 +281,9 @@ class SessionStore:
             ) from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ExoIlcInputError(f"{self.meta_path}: not valid JSON: {exc}") from None
-        if meta.get("format") != FORMAT:
-            raise ExoIlcInputError(
-                f"{self.meta_path}: format {meta.get('format')!r}, expected {FORMAT!r}"
-            )
-        return meta
+        except OSError as exc:
+            raise ExoIlcInputError(f"{self.meta_path}: cannot read it: {exc.strerror}") from None
+        return check_meta(self.meta_path, meta)
 
     # ------------------------------------------------------------------ records
     def records(self) -> list[dict]:
@@ -188,6 +294,7 @@ class SessionStore:
         ExoIlcInputError
             When the numbering has a gap or a record cannot be read (a damaged folder).
         """
+        self.check_layout()
         folder = self.root / "records"
         if not folder.is_dir():
             return []
@@ -197,11 +304,13 @@ class SessionStore:
             path = folder / f"{k:06d}.json"
             if k != i:
                 raise ExoIlcInputError(f"{path}: records are numbered with a gap before trial {k}")
+            if path.is_symlink() or not path.is_file():
+                raise ExoIlcInputError(f"{path}: not a regular file")
             try:
-                rec = json.loads(path.read_text())
+                rec = json.loads(path.read_bytes())
             except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                raise ExoIlcInputError(f"{path}: damaged record: {exc}") from None
-            out.append(rec)
+                raise ExoIlcInputError(f"{path}: damaged record: not valid JSON: {exc}") from None
+            out.append(check_record(path, rec, k))
         return out
 
     def write_record(self, k: int, record: dict) -> Path:
@@ -214,7 +323,7 @@ class SessionStore:
         record : dict
             The trial's record.
         """
-        path = self.root / "records" / f"{k:06d}.json"
+        path = self.path(f"records/{k:06d}.json")
         if path.exists():
             raise RuntimeError(f"{path} exists: records are append-only")
         data = json.dumps(record, indent=1, sort_keys=True).encode() + b"\n"
@@ -230,8 +339,8 @@ class SessionStore:
         raw : bytes
             The trial file as received.
         """
-        path = self.trial_path(sha)
-        if not path.exists() or path.read_bytes() != raw:
+        path = self.path(f"trials/{sha}.csv")
+        if not path.is_file() or path.read_bytes() != raw:
             atomic_write_bytes(path, raw)
         return path
 
@@ -245,11 +354,12 @@ class SessionStore:
         data : bytes
             File contents.
         """
-        return atomic_write_bytes(self.root / name, data)
+        return atomic_write_bytes(self.path(name), data)
 
     # ------------------------------------------------------------------ recovery
     def clean_temporaries(self) -> int:
         """Remove temporary files a killed command left (only while holding the lock)."""
+        self.check_layout()
         removed = 0
         for folder in (self.root, *(self.root / d for d in ("trials", "feedforward", "records"))):
             if not folder.is_dir():
@@ -287,9 +397,16 @@ class SessionStore:
         -------
         bool
             Whether anything had to be rewritten.
+
+        Raises
+        ------
+        ExoIlcInputError
+            The feedforward the records name does not match its recorded sha256 (nothing is
+            written).
         """
         changed = self.clean_temporaries() > 0
-        want = self.path(self.current_feedforward(meta, records)).read_bytes()
+        name = self.current_feedforward(meta, records)
+        want = self.read_checked(name, self.known_hashes(meta, records).get(name))
         try:
             have = self.next_path.read_bytes()
         except FileNotFoundError:

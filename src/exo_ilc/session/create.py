@@ -1,0 +1,317 @@
+"""Creating a session folder: inputs read and checked first, then written, session.json last.
+
+:func:`plan_session` reads and checks every input without touching the folder;
+:func:`write_session` then writes the folder under its lock, ``session.json`` last (the commit
+point of ``new``). :meth:`exo_ilc.session.session.Session.create` runs the two.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from exo_ilc.control.registry import check_params
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.io import atomic_write_bytes, csv_bytes, read_reference_file
+from exo_ilc.reference import Reference
+from exo_ilc.session import DEFAULT_LAW
+from exo_ilc.session.formats import (
+    REFERENCE_COLUMNS,
+    N,
+    feedforward_bytes,
+    sha256_hex,
+    utc_now,
+)
+from exo_ilc.session.ingest import SessionLimits, check_reference_limits, uniform_reference
+from exo_ilc.session.store import FORMAT, SessionStore
+
+__all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf"]
+
+
+def copy_urdf(src: Path, folder: Path) -> Path:
+    """Copy a URDF and the relative mesh files it names into ``folder`` (atomic writes).
+
+    Parameters
+    ----------
+    src : Path
+        The URDF.
+    folder : Path
+        Where ``arm.urdf`` and its meshes go.
+
+    Returns
+    -------
+    Path
+        ``folder / "arm.urdf"``.
+    """
+    from lxml import etree
+
+    raw = src.read_bytes()
+    try:
+        root = etree.fromstring(raw)
+    except etree.XMLSyntaxError as exc:
+        raise ExoIlcInputError(f"{src}: not valid XML: {exc}") from None
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if not name or "://" in name or os.path.isabs(name):
+            continue
+        rel = Path(os.path.normpath(name))
+        if rel.parts and rel.parts[0] == "..":
+            raise ExoIlcInputError(f"{src}: mesh {name!r} lies outside the URDF's folder")
+        mesh_src = src.parent / rel
+        if mesh_src.is_file():
+            atomic_write_bytes(folder / rel, mesh_src.read_bytes())
+    return atomic_write_bytes(folder / "arm.urdf", raw)
+
+
+@dataclass
+class SessionPlan:
+    """Every input of a new session, read and checked, nothing written yet.
+
+    Attributes
+    ----------
+    reference : Reference
+        On its final grid.
+    ref_path : Path
+        The reference file as given.
+    ref_raw : bytes
+        Its content.
+    columns : list of str or None
+        OpenSim columns for q1..q3.
+    dt : float or None
+        The resampling asked for.
+    urdf : Path or None
+        The patient's URDF, or None for ``params_arm``.
+    params_arm : object or None
+        Anthropometric arm parameters (:func:`exo_ilc.arm.arm_from_anthropometry`).
+    config_raw : bytes or None
+        The config file's content.
+    scenario : Scenario
+        The scenario the gains come from.
+    law : str
+        The law's name.
+    params : dict
+        The law's parameters.
+    limits : SessionLimits
+        What trials must satisfy.
+    """
+
+    reference: Reference
+    ref_path: Path
+    ref_raw: bytes
+    columns: list | None
+    dt: float | None
+    urdf: Path | None
+    params_arm: object
+    config_raw: bytes | None
+    scenario: object
+    law: str
+    params: dict
+    limits: SessionLimits
+
+
+def plan_session(
+    root: Path,
+    reference,
+    law=None,
+    config=None,
+    urdf=None,
+    body_mass=None,
+    height=None,
+    sex=None,
+    columns=None,
+    dt=None,
+    limits: SessionLimits | None = None,
+) -> SessionPlan:
+    """Read and check the inputs of ``exo-ilc session new`` (nothing is written).
+
+    Parameters
+    ----------
+    root : Path
+        The session folder: missing, or an empty folder.
+    reference : path-like
+        The reference file.
+    law : str, optional
+        The law's name.
+    config : path-like, optional
+        Scenario TOML.
+    urdf : path-like, optional
+        The patient's arm.
+    body_mass, height, sex : optional
+        The anthropometric arm instead.
+    columns : sequence of str, optional
+        OpenSim columns for q1..q3.
+    dt : float, optional
+        Resample the reference.
+    limits : SessionLimits, optional
+        What trials must satisfy.
+
+    Returns
+    -------
+    SessionPlan
+    """
+    from exo_ilc.scenario import load_scenario
+
+    limits = limits or SessionLimits()
+    if urdf is not None and (body_mass is not None or height is not None or sex):
+        raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
+    if root.exists() or root.is_symlink():
+        if root.is_symlink() or not root.is_dir():
+            raise ExoIlcInputError(f"{root}: exists and is not a folder")
+        entries = {p.name for p in root.iterdir()}
+        if (root / "session.json").exists():
+            raise ExoIlcInputError(f"{root}: a session already exists there")
+        if entries and ".lock" not in entries:
+            raise ExoIlcInputError(f"{root}: exists and is not empty")
+    scenario = load_scenario(config)
+    user_law = None
+    config_raw = None
+    if config is not None:
+        config_raw = Path(config).read_bytes()
+        user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
+    name = law or user_law or DEFAULT_LAW
+    params = scenario.law_params if name == scenario.law_name else {}
+    check_params(name, params, N, "law.params")
+    ref_path = Path(reference)
+    t, q = read_reference_file(ref_path, columns, limits.max_file_bytes)
+    ref_raw = ref_path.read_bytes()
+    ref = uniform_reference(ref_path, t, q, dt)
+    arm_cfg = scenario.config["arm"]
+    anthropometric = body_mass is not None or height is not None or bool(sex)
+    if urdf is None and arm_cfg["urdf"] and not anthropometric:
+        urdf = Path(arm_cfg["urdf"])
+        if not urdf.is_absolute() and scenario.base_dir is not None:
+            urdf = scenario.base_dir / urdf
+    if urdf is not None and not Path(urdf).is_file():
+        raise ExoIlcInputError(f"--urdf: file not found: {str(urdf)!r}")
+    sex = sex or arm_cfg["sex"] or None
+    table = "de_leva" if sex else arm_cfg["table"]
+    if table == "de_leva" and not sex:
+        raise ExoIlcInputError("arm.sex: de Leva's table needs --sex male|female")
+    params_arm = None
+    if urdf is None:
+        from exo_ilc.arm import arm_from_anthropometry
+
+        params_arm = arm_from_anthropometry(
+            arm_cfg["body_mass"] if body_mass is None else body_mass,
+            arm_cfg["height"] if height is None else height,
+            sex=sex,
+            table=table,
+        )
+    return SessionPlan(
+        ref,
+        ref_path,
+        ref_raw,
+        list(columns) if columns else None,
+        dt,
+        None if urdf is None else Path(urdf),
+        params_arm,
+        config_raw,
+        scenario,
+        name,
+        params,
+        limits,
+    )
+
+
+def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPlan, providers):
+    """Write a planned session into ``store``'s folder under its lock, ``session.json`` last.
+
+    Parameters
+    ----------
+    session_cls : type
+        :class:`~exo_ilc.session.session.Session` (or a subclass) to return.
+    store : SessionStore
+        The folder, its ``.lock`` already created.
+    wait : float
+        Bounded wait for the lock (s).
+    plan : SessionPlan
+        From :func:`plan_session`.
+    providers : mapping or callable or None
+        Handed to the session's law.
+
+    Returns
+    -------
+    Session
+    """
+    root = store.root
+    ref = plan.reference
+    with store.lock(wait):
+        if store.meta_path.exists():
+            raise ExoIlcInputError(f"{root}: a session already exists there")
+        store.clean_temporaries()
+        arm_dir = root / "arm"
+        if plan.urdf is not None:
+            urdf_file = copy_urdf(plan.urdf, arm_dir)
+            arm_source = f"URDF {plan.urdf.name}"
+        else:
+            from exo_ilc.urdf import write_arm_urdf
+
+            urdf_file = write_arm_urdf(plan.params_arm, arm_dir / "arm.urdf")
+            arm_source = plan.params_arm.source
+        from exo_ilc.dynamics.rigid_body import ArmModel
+
+        model = ArmModel.load(urdf_file)
+        if model.nq != N:
+            raise ExoIlcInputError(f"{plan.urdf}: the arm needs {N} joints, has {model.nq}")
+        check_reference_limits(plan.ref_path, ref, model)
+        ref_sha = sha256_hex(plan.ref_raw)
+        ref_input = f"inputs/reference-{ref_sha[:16]}{plan.ref_path.suffix.lower()}"
+        atomic_write_bytes(root / ref_input, plan.ref_raw)
+        config_input = config_sha = None
+        if plan.config_raw is not None:
+            config_sha = sha256_hex(plan.config_raw)
+            config_input = f"inputs/config-{config_sha[:16]}.toml"
+            atomic_write_bytes(root / config_input, plan.config_raw)
+        ref_table = np.column_stack([ref.t, ref.q, ref.qd, ref.qdd])
+        ref_bytes = csv_bytes(REFERENCE_COLUMNS, ref_table)
+        atomic_write_bytes(store.reference_path, ref_bytes)
+        effort = plan.scenario.config["nonlinear"].get("effort_limit") or []
+        meta = {
+            "format": FORMAT,
+            "created": utc_now(),
+            "law": plan.law,
+            "law_params": plan.params,
+            "reference": {
+                "input": ref_input,
+                "original": plan.ref_path.name,
+                "sha256": ref_sha,
+                "columns": plan.columns,
+                "resampled_dt": plan.dt,
+                "samples": int(ref.t.size),
+                "dt": ref.dt,
+                "duration": ref.duration,
+            },
+            "config": config_input,
+            "arm": {
+                "urdf": "arm/arm.urdf",
+                "source": arm_source,
+                "sha256": sha256_hex(urdf_file.read_bytes()),
+            },
+            "effort_limit": list(map(float, effort)) or model.effort_limit.tolist(),
+            "limits": asdict(plan.limits),
+            "tolerance": plan.scenario.tolerance,
+            "initial_feedforward": store.feedforward_name(0),
+            "hashes": {"reference.csv": sha256_hex(ref_bytes)},
+        }
+        if config_input is not None:
+            meta["hashes"][config_input] = config_sha
+        session = session_cls.from_parts(store, meta, plan.limits, wait, providers, model)
+        law_obj = session.law
+        u0 = np.asarray(law_obj.initial(ref.t, ref.q, ref.qd, ref.qdd), float)
+        tau0 = session.tau_ff(u0)
+        bad = session.torque_violation(tau0)
+        if bad:
+            raise ExoIlcInputError(f"the first trial's feedforward is unsafe: {bad}")
+        ff0 = feedforward_bytes(ref.t, u0, tau0)
+        store.put(meta["initial_feedforward"], ff0)
+        meta["hashes"][meta["initial_feedforward"]] = sha256_hex(ff0)
+        atomic_write_bytes(
+            store.meta_path, json.dumps(meta, indent=1, sort_keys=True).encode() + b"\n"
+        )
+        store.recover(meta, [])
+    return session

@@ -1,0 +1,192 @@
+"""What a session's JSON files must hold: ``session.json`` and ``records/<k>.json``, key by key.
+
+Every name these files hold is a session-relative name (:func:`check_name`): a record edited
+to name ``/etc/passwd`` or ``../x`` is refused, never read. A damaged file (a string where a
+number belongs, a missing key) is one line naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = ["FORMAT", "check_name", "check_record", "check_meta"]
+
+#: Format tag of ``session.json``.
+FORMAT = "exo-ilc session 1"
+
+_HEX = re.compile(r"^[0-9a-f]{64}$")
+_FEEDFORWARD = re.compile(r"^feedforward/ff_\d{6}\.csv$")
+_NAME = re.compile(r"^(?:[A-Za-z0-9_][A-Za-z0-9_.-]*/)*[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+def check_name(where, key: str, name) -> str:
+    """A session-relative name from a record or ``session.json``, checked.
+
+    Parameters
+    ----------
+    where : path-like
+        The file that holds the name, for messages.
+    key : str
+        Its key, for messages.
+    name : object
+        The value found.
+
+    Returns
+    -------
+    str
+        ``name``: relative, without ``..``, ``.`` or empty parts.
+
+    Raises
+    ------
+    ExoIlcInputError
+        Any other value (an absolute path, ``../x``, a number ...).
+    """
+    if not isinstance(name, str) or not _NAME.match(name) or ".." in name.split("/"):
+        raise ExoIlcInputError(
+            f"{where}: key {key!r}: {name!r} is not a file name inside the session folder"
+        )
+    return name
+
+
+def _number_list(value, n: int) -> bool:
+    return (
+        isinstance(value, list)
+        and len(value) == n
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
+            for x in value
+        )
+    )
+
+
+_KINDS = {
+    "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "str": (lambda v: isinstance(v, str), "a string"),
+    "str?": (lambda v: v is None or isinstance(v, str), "a string or null"),
+    "hex": (lambda v: isinstance(v, str) and bool(_HEX.match(v)), "a sha256 (64 hex digits)"),
+    "ff": (lambda v: isinstance(v, str) and bool(_FEEDFORWARD.match(v)), "feedforward/ff_K.csv"),
+    "errors": (lambda v: _number_list(v, 3), "a list of 3 finite numbers >= 0"),
+    "list": (lambda v: isinstance(v, list), "a list"),
+    "dict": (lambda v: isinstance(v, dict), "an object"),
+    "number": (
+        lambda v: isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v),
+        "a finite number",
+    ),
+}
+
+_RECORD_KEYS = {
+    "trial": "int",
+    "file": "str",
+    "sha256": "hex",
+    "ran_feedforward": "ff",
+    "accepted": "bool",
+    "reason": "str?",
+    "max_abs_error": "errors",
+    "rms_error": "errors",
+    "peak_torque": "errors",
+    "torque_source": "str",
+    "next_feedforward": "ff",
+    "next_source": "str",
+}
+
+_META_KEYS = {
+    "law": "str",
+    "law_params": "dict",
+    "reference": "dict",
+    "arm": "dict",
+    "effort_limit": "errors",
+    "limits": "dict",
+    "tolerance": "number",
+    "initial_feedforward": "ff",
+}
+
+
+def _check_keys(path, obj, keys: dict, what: str) -> None:
+    if not isinstance(obj, dict):
+        raise ExoIlcInputError(f"{path}: damaged {what}: not a JSON object")
+    for key, kind in keys.items():
+        if key not in obj:
+            raise ExoIlcInputError(f"{path}: damaged {what}: key {key!r} is missing")
+        ok, want = _KINDS[kind]
+        if not ok(obj[key]):
+            raise ExoIlcInputError(
+                f"{path}: damaged {what}: key {key!r} must be {want}, got {obj[key]!r:.80}"
+            )
+
+
+def check_record(path, record, k: int) -> dict:
+    """Check one trial record key by key (types, names inside the session).
+
+    Parameters
+    ----------
+    path : path-like
+        The record's file, for messages.
+    record : object
+        The parsed JSON.
+    k : int
+        The trial number its file name says.
+
+    Returns
+    -------
+    dict
+        ``record``.
+
+    Raises
+    ------
+    ExoIlcInputError
+        One line naming the file and the key.
+    """
+    _check_keys(path, record, _RECORD_KEYS, "record")
+    if record["trial"] != k:
+        raise ExoIlcInputError(
+            f"{path}: damaged record: key 'trial' is {record['trial']}, the file name says {k}"
+        )
+    nxt = record.get("next_sha256")
+    if nxt is not None and not _KINDS["hex"][0](nxt):
+        raise ExoIlcInputError(f"{path}: damaged record: key 'next_sha256' must be a sha256")
+    return record
+
+
+def check_meta(path, meta) -> dict:
+    """Check ``session.json`` key by key (types, names inside the session).
+
+    Parameters
+    ----------
+    path : path-like
+        ``session.json``, for messages.
+    meta : object
+        The parsed JSON.
+
+    Returns
+    -------
+    dict
+        ``meta``.
+
+    Raises
+    ------
+    ExoIlcInputError
+        One line naming the file and the key.
+    """
+    if not isinstance(meta, dict):
+        raise ExoIlcInputError(f"{path}: damaged session.json: not a JSON object")
+    if meta.get("format") != FORMAT:
+        raise ExoIlcInputError(f"{path}: format {meta.get('format')!r:.80}, expected {FORMAT!r}")
+    _check_keys(path, meta, _META_KEYS, "session.json")
+    check_name(path, "arm.urdf", meta["arm"].get("urdf"))
+    if meta.get("config") is not None:
+        check_name(path, "config", meta["config"])
+    hashes = meta.get("hashes", {})
+    if not isinstance(hashes, dict) or not all(
+        _KINDS["hex"][0](v) and isinstance(k, str) for k, v in hashes.items()
+    ):
+        raise ExoIlcInputError(
+            f"{path}: damaged session.json: key 'hashes' must map names to sha256"
+        )
+    sha = meta["arm"].get("sha256")
+    if sha is not None and not _KINDS["hex"][0](sha):
+        raise ExoIlcInputError(f"{path}: damaged session.json: key 'arm.sha256' must be a sha256")
+    return meta

@@ -1,0 +1,241 @@
+"""What a session shows: the result of an ``add``, the status table, JSON and figure."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["AddResult", "TrialRow", "SessionStatus"]
+
+
+@dataclass(frozen=True)
+class AddResult:
+    """What :meth:`Session.add` did.
+
+    Attributes
+    ----------
+    trial : int
+        The trial's number in the session.
+    accepted : bool
+        Whether it advanced the session.
+    reason : str or None
+        Why not.
+    duplicate : bool
+        The same file (sha256) was already in the session; nothing changed.
+    record : dict
+        The trial's record.
+    file : str
+        Name of the file given.
+    """
+
+    trial: int
+    accepted: bool
+    reason: str | None
+    duplicate: bool
+    record: dict
+    file: str = ""
+
+    def message(self) -> str:
+        """One line for the terminal."""
+        r = self.record
+        if self.duplicate:
+            return (
+                f"{self.file or r['file']}: already in the session as trial {self.trial} "
+                "(same sha256); "
+                "nothing changed"
+            )
+        err = ", ".join(f"{x:.3g}" for x in r["max_abs_error"])
+        verdict = "accepted" if self.accepted else f"not accepted ({self.reason})"
+        return (
+            f"trial {self.trial} ({r['file']}): max |e| = {err} rad; {verdict}; "
+            f"next_feedforward.csv = {r['next_source']}"
+        )
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """One row of the status table (see :meth:`SessionStatus.table`).
+
+    Attributes
+    ----------
+    trial : int
+        Trial number (1-based).
+    file : str
+        The trial file's session-relative name.
+    sha256 : str
+        sha256 of the trial file as received (hex).
+    accepted : bool
+        Whether the trial was used for learning.
+    reason : str or None
+        Why it was not (None when accepted).
+    max_abs_error, rms_error : list of float
+        Per joint (rad).
+    peak_torque : list of float
+        Per joint max |tau| (N m).
+    torque_source : str
+        ``measured``, or how the torque was computed when the file had none.
+    next_source : str
+        What produced the feedforward issued after this trial.
+    """
+
+    trial: int
+    file: str
+    sha256: str
+    accepted: bool
+    reason: str | None
+    max_abs_error: list
+    rms_error: list
+    peak_torque: list
+    torque_source: str
+    next_source: str
+
+
+_ROW_KEYS = (
+    "trial",
+    "file",
+    "sha256",
+    "accepted",
+    "reason",
+    "max_abs_error",
+    "rms_error",
+    "peak_torque",
+    "torque_source",
+    "next_source",
+)
+
+
+@dataclass
+class SessionStatus:
+    """The session's trials and what runs next.
+
+    Attributes
+    ----------
+    root : Path
+    law : str
+    trials : list of TrialRow
+    next_feedforward : str
+        Session-relative file the next trial runs.
+    next_source : str
+        Where it came from ("initial", an update, or a fallback).
+    tolerance : float
+        rad (for the figure).
+    """
+
+    root: Path
+    law: str
+    trials: list = field(default_factory=list)
+    next_feedforward: str = ""
+    next_source: str = ""
+    tolerance: float = 1e-3
+
+    @classmethod
+    def from_records(cls, root, law: str, meta: dict, records: list, tolerance: float):
+        """The status of a session from its metadata and records.
+
+        Parameters
+        ----------
+        root : Path
+            The session folder.
+        law : str
+            The session's law.
+        meta : dict
+            ``session.json``.
+        records : list of dict
+            The trial records, in order.
+        tolerance : float
+            rad.
+
+        Returns
+        -------
+        SessionStatus
+        """
+        rows = [TrialRow(**{k: r[k] for k in _ROW_KEYS}) for r in records]
+        nxt = records[-1]["next_feedforward"] if records else meta["initial_feedforward"]
+        src = records[-1]["next_source"] if records else "the law's initial feedforward"
+        return cls(root, law, rows, nxt, src, tolerance=tolerance)
+
+    @property
+    def best_trial(self) -> int | None:
+        """The trial with the smallest worst-joint max |e|."""
+        if not self.trials:
+            return None
+        return min(self.trials, key=lambda r: max(r.max_abs_error)).trial
+
+    def to_json(self) -> dict:
+        """The ``status --json`` document.
+
+        Its keys are ``trials`` (each with ``trial``, ``accepted``, ``max_abs_error`` ...),
+        ``next_feedforward`` and ``best_trial``.
+        """
+        return {
+            "session": str(self.root),
+            "law": self.law,
+            "trials": [asdict(r) for r in self.trials],
+            "next_feedforward": self.next_feedforward,
+            "next_source": self.next_source,
+            "best_trial": self.best_trial,
+        }
+
+    def table(self) -> str:
+        """The status table (Markdown)."""
+        lines = [
+            f"session {self.root} - law {self.law}",
+            "",
+            "| trial | file | max abs e1 | max abs e2 | max abs e3 (rad) | RMS e (rad) "
+            "| peak abs tau (N m) | result |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in self.trials:
+            rms = float(np.sqrt(np.mean(np.square(r.rms_error))))
+            tau = " / ".join(f"{x:.3g}" for x in r.peak_torque)
+            tau += "" if r.torque_source == "measured" else " (computed)"
+            result = "accepted" if r.accepted else f"rejected: {r.reason}"
+            e = " | ".join(f"{x:.3g}" for x in r.max_abs_error)
+            lines.append(f"| {r.trial} | {r.file} | {e} | {rms:.3g} | {tau} | {result} |")
+        if not self.trials:
+            lines.append("| - | (no trials yet) | | | | | | |")
+        lines += ["", f"next trial runs {self.next_feedforward}: {self.next_source}"]
+        return "\n".join(lines)
+
+    def figure(self):
+        """Figure of max |e| per joint per trial (log scale); rejected trials as crosses."""
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+        ax = fig.subplots()
+        if self.trials:
+            k = np.array([r.trial for r in self.trials])
+            err = np.array([r.max_abs_error for r in self.trials])
+            ok = np.array([r.accepted for r in self.trials])
+            names = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
+            for j in range(err.shape[1]):
+                ax.semilogy(k, err[:, j], "-", color=f"C{j}", lw=1, label=names[j])
+                ax.semilogy(k[ok], err[ok, j], "o", color=f"C{j}", ms=4)
+                if (~ok).any():
+                    ax.semilogy(k[~ok], err[~ok, j], "x", color="k", ms=7, mew=1.5)
+            if (~ok).any():
+                ax.plot([], [], "x", color="k", label="did not advance the session")
+            ax.set_xticks(k if k.size <= 20 else k[:: max(1, k.size // 10)])
+        ax.axhline(self.tolerance, color="k", ls="--", lw=1, label=f"{self.tolerance:g} rad")
+        ax.set_xlabel("trial")
+        ax.set_ylabel("max |e_i| over the trial (rad)")
+        ax.set_title(f"Error per trial - session {self.root.name!r}, law {self.law}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="small")
+        return fig
+
+    def save_figure(self, path: str | os.PathLike | None = None) -> Path:
+        """Write :meth:`figure` as PNG atomically (default ``DIR/status.png``).
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            PNG file to write.
+        """
+        from exo_ilc.report.figures import save_figure
+
+        stem = Path(path).with_suffix("") if path else self.root / "status"
+        return save_figure(self.figure(), stem, formats=("png",))[0]

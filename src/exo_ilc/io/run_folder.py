@@ -13,7 +13,8 @@ from exo_ilc.io.atomic import atomic_write_bytes, fsync_directory
 
 __all__ = ["RUN_MARKER", "PREVIOUS_RUN", "RunFolder", "open_run_folder", "read_run_marker"]
 
-#: The marker of a folder written by an exo-ilc command (JSON: kind, files, complete).
+#: The marker of a folder written by an exo-ilc command (JSON: kind, complete, files -- the
+#: top-level names it wrote -- and entries: every file under them with its size and mtime).
 RUN_MARKER = ".exo-ilc-run"
 #: Where the files of the run being replaced wait until the new run's outputs are written.
 PREVIOUS_RUN = ".exo-ilc-previous"
@@ -38,10 +39,9 @@ class RunFolder:
 
     def _marker(self, files, complete: bool) -> None:
         names = sorted({_top_entry(self.path, f) for f in files} - {RUN_MARKER, PREVIOUS_RUN})
-        text = json.dumps(
-            {"kind": self.kind, "complete": complete, "files": names}, indent=1
-        ).encode()
-        atomic_write_bytes(self.path / RUN_MARKER, text)
+        entries = {rel: list(stamp) for rel, stamp in _walk(self.path, names)}
+        doc = {"kind": self.kind, "complete": complete, "files": names, "entries": entries}
+        atomic_write_bytes(self.path / RUN_MARKER, json.dumps(doc, indent=1).encode())
 
     def finish(self, files) -> None:
         """Record the run's files in the marker and drop the replaced run's files.
@@ -53,6 +53,56 @@ class RunFolder:
         """
         self._marker(files, complete=True)
         shutil.rmtree(self.path / PREVIOUS_RUN, ignore_errors=True)
+
+
+def _walk(folder: Path, names):
+    """(relative path, (size, mtime_ns)) of every file under the top-level ``names``."""
+    for name in names:
+        top = folder / name
+        paths = [top] if top.is_symlink() or not top.is_dir() else sorted(top.rglob("*"))
+        for p in paths:
+            if p.is_dir() and not p.is_symlink():
+                continue
+            try:
+                st = p.lstat()
+            except FileNotFoundError:
+                continue
+            yield p.relative_to(folder).as_posix(), (st.st_size, st.st_mtime_ns)
+
+
+def _check_replaceable(folder: Path, marker: dict, option: str, will_write) -> None:
+    """Refuse, before anything moves, a run folder holding files exo-ilc did not write."""
+    entries = marker.get("entries")
+    if isinstance(entries, dict):
+        for rel, stamp in _walk(folder, _own_names(marker)):
+            if rel not in entries:
+                raise ExoIlcInputError(
+                    f"{option} {str(folder)!r}: {rel} was not written by exo-ilc; move it out "
+                    "of the folder or choose a new one (nothing was changed)"
+                )
+            if list(stamp) != list(entries[rel]):
+                raise ExoIlcInputError(
+                    f"{option} {str(folder)!r}: {rel} changed since exo-ilc wrote it; move it "
+                    "out of the folder or choose a new one (nothing was changed)"
+                )
+    if marker.get("complete") is True:
+        listed = set(_own_names(marker))
+        for name in will_write:
+            if name not in listed and ((folder / name).exists() or (folder / name).is_symlink()):
+                raise ExoIlcInputError(
+                    f"{option} {str(folder)!r}: {name} was not written by exo-ilc and this "
+                    "command writes it; move it out of the folder or choose a new one (nothing "
+                    "was changed)"
+                )
+
+
+def _own_names(marker: dict) -> list[str]:
+    """The marker's top-level names that are safe to move (no paths, not the marker's own)."""
+    return [
+        str(n)
+        for n in marker["files"]
+        if isinstance(n, str) and Path(n).name == n and n not in (RUN_MARKER, PREVIOUS_RUN, "..")
+    ]
 
 
 def _top_entry(folder: Path, f) -> str:
@@ -88,7 +138,9 @@ def read_run_marker(folder: str | os.PathLike) -> dict | None:
     return data
 
 
-def open_run_folder(folder: str | os.PathLike, kind: str, option: str = "--out") -> RunFolder:
+def open_run_folder(
+    folder: str | os.PathLike, kind: str, option: str = "--out", will_write=()
+) -> RunFolder:
     """Claim ``folder`` for a new run: create it, or replace the exo-ilc run it holds.
 
     Parameters
@@ -99,6 +151,9 @@ def open_run_folder(folder: str | os.PathLike, kind: str, option: str = "--out")
         The command ("paper", "compare", "study").
     option : str
         The option that named the folder, for messages.
+    will_write : iterable of str
+        Top-level names the command writes: one that exists and the previous run did not
+        write is the user's, and the folder is refused.
 
     Returns
     -------
@@ -107,8 +162,11 @@ def open_run_folder(folder: str | os.PathLike, kind: str, option: str = "--out")
     Raises
     ------
     ExoIlcInputError
-        ``folder`` exists and is not a folder, or is a non-empty folder that exo-ilc did not
-        write (no :data:`RUN_MARKER`): nothing in it is touched.
+        ``folder`` exists and is not a folder, is a session folder, is a non-empty folder that
+        exo-ilc did not write (no :data:`RUN_MARKER`), or holds, under the names the previous
+        run wrote, a file it did not write or one changed since (a user's notes in
+        ``tasks/``), or a file of ``will_write`` that is not the previous run's: one line
+        naming it, and nothing in the folder is touched (nothing is created either).
     OSError
         The folder cannot be created or written (the CLI reports it as one line).
 
@@ -137,6 +195,10 @@ def open_run_folder(folder: str | os.PathLike, kind: str, option: str = "--out")
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ExoIlcInputError(f"{option} {str(folder)!r}: exists and is not a folder")
+    if (folder / "session.json").exists() or (folder / ".lock").exists():
+        raise ExoIlcInputError(
+            f"{option} {str(folder)!r}: is a session folder (exo-ilc session); choose another"
+        )
     if folder.is_dir() and any(folder.iterdir()):
         marker = read_run_marker(folder)
         if marker is None:
@@ -144,14 +206,13 @@ def open_run_folder(folder: str | os.PathLike, kind: str, option: str = "--out")
                 f"{option} {str(folder)!r}: the folder is not empty and was not written by "
                 f"exo-ilc (no {RUN_MARKER}); choose a new or empty folder"
             )
+        _check_replaceable(folder, marker, option, will_write)
         previous = folder / PREVIOUS_RUN
         if previous.exists():  # left by a run that did not finish: its own previous run
             shutil.rmtree(previous)
         previous.mkdir()
-        for name in marker["files"]:
-            entry = folder / str(name)
-            if Path(name).name != name or name in (RUN_MARKER, PREVIOUS_RUN):
-                continue  # only top-level names are ours to move
+        for name in _own_names(marker):  # only top-level names are ours to move
+            entry = folder / name
             if entry.exists() or entry.is_symlink():
                 os.replace(entry, previous / name)
         fsync_directory(folder)

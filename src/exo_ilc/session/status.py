@@ -8,7 +8,35 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["AddResult", "TrialRow", "SessionStatus"]
+__all__ = ["AddResult", "TrialRow", "SessionStatus", "printable_name", "FIGURE_FORMATS"]
+
+#: The figure formats ``status --figure`` writes, by the file's extension.
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def printable_name(name: str) -> str:
+    r"""A file name as one line of text: control characters (a newline ...) escaped.
+
+    Parameters
+    ----------
+    name : str
+        A file name as the user gave it.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> printable_name("a\nb.csv")
+    'a\\nb.csv'
+    """
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in name)
+
+
+def _cell(name: str) -> str:
+    """A file name as one Markdown table cell (``|`` escaped)."""
+    return printable_name(name).replace("|", "\\|")
 
 
 @dataclass(frozen=True)
@@ -43,14 +71,15 @@ class AddResult:
         r = self.record
         if self.duplicate:
             return (
-                f"{self.file or r['file']}: already in the session as trial {self.trial} "
+                f"{printable_name(self.file or r['file'])}: already in the session as trial "
+                f"{self.trial} "
                 "(same sha256); "
                 "nothing changed"
             )
         err = ", ".join(f"{x:.3g}" for x in r["max_abs_error"])
         verdict = "accepted" if self.accepted else f"not accepted ({self.reason})"
         return (
-            f"trial {self.trial} ({r['file']}): max |e| = {err} rad; {verdict}; "
+            f"trial {self.trial} ({printable_name(r['file'])}): max |e| = {err} rad; {verdict}; "
             f"next_feedforward.csv = {r['next_source']}"
         )
 
@@ -194,7 +223,8 @@ class SessionStatus:
             tau += "" if r.torque_source == "measured" else " (computed)"
             result = "accepted" if r.accepted else f"rejected: {r.reason}"
             e = " | ".join(f"{x:.3g}" for x in r.max_abs_error)
-            lines.append(f"| {r.trial} | {r.file} | {e} | {rms:.3g} | {tau} | {result} |")
+            result = printable_name(result).replace("|", "/")
+            lines.append(f"| {r.trial} | {_cell(r.file)} | {e} | {rms:.3g} | {tau} | {result} |")
         if not self.trials:
             lines.append("| - | (no trials yet) | | | | | | |")
         lines += ["", f"next trial runs {self.next_feedforward}: {self.next_source}"]
@@ -227,15 +257,45 @@ class SessionStatus:
         ax.legend(fontsize="small")
         return fig
 
-    def save_figure(self, path: str | os.PathLike | None = None) -> Path:
-        """Write :meth:`figure` as PNG atomically (default ``DIR/status.png``).
+    def save_figure(self, path: str | os.PathLike | None = None) -> Path | None:
+        """Write :meth:`figure` atomically, in the format its extension names.
 
         Parameters
         ----------
         path : str or os.PathLike, optional
-            PNG file to write.
-        """
-        from exo_ilc.report.figures import save_figure
+            A ``.png``, ``.pdf`` or ``.svg`` file (default ``DIR/status.png``).
 
-        stem = Path(path).with_suffix("") if path else self.root / "status"
-        return save_figure(self.figure(), stem, formats=("png",))[0]
+        Returns
+        -------
+        Path or None
+            The file written; None when no ``path`` was given and the session folder cannot
+            be written (an archived, read-only session: nothing is written).
+
+        Raises
+        ------
+        ExoIlcInputError
+            ``path`` has another extension (or none), or exists and is not a regular file.
+        """
+        import io
+
+        from exo_ilc.errors import ExoIlcInputError
+        from exo_ilc.io import atomic_write_bytes
+
+        if path is None:
+            target = self.root / "status.png"
+            if not os.access(self.root, os.W_OK):
+                return None
+        else:
+            target = Path(path)
+        fmt = target.suffix.lower().lstrip(".")
+        if fmt not in FIGURE_FORMATS:
+            raise ExoIlcInputError(
+                f"--figure {str(target)!r}: name a .png, .pdf or .svg file (the extension "
+                "chooses the format)"
+            )
+        if target.exists() and not target.is_file():
+            raise ExoIlcInputError(f"--figure {str(target)!r}: exists and is not a regular file")
+        buf = io.BytesIO()
+        meta = {"Date": None} if fmt == "svg" else {}
+        self.figure().savefig(buf, format=fmt, dpi=120, metadata=meta)
+        return atomic_write_bytes(target, buf.getvalue())

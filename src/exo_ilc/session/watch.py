@@ -4,13 +4,26 @@ A file ``NAME.csv`` in the inbox is taken when it is complete: a marker ``NAME.c
 ``NAME.done``) exists beside it, or its size and modification time have not changed for
 ``settle`` seconds. Each complete file is added once (:meth:`Session.add`; a file whose sha256
 is already in the session changes nothing, so a restarted watcher does not add anything
-twice). Files whose name starts with ``.`` or ends in ``.tmp``/``.part`` are ignored. The loop
-runs until Ctrl-C or SIGTERM; a signal that arrives during an ``add`` lets it finish first.
+twice). The extension is matched without regard to case (``TRIAL.CSV`` is a trial); files
+whose name starts with ``.`` or ends in ``.tmp``/``.part``/``.done`` are ignored, and any other
+file is named once in the log as not a trial. The loop runs until Ctrl-C or SIGTERM; a signal
+that arrives during an ``add`` lets it finish first.
+
+What happens to a file:
+
+* added, a duplicate, or refused (bad content: one line saying why): handled, never retried
+  unless it changes;
+* the session is busy (another command holds its lock past the wait) or a file cannot be
+  read or written just now (:class:`OSError`): it stays pending and is tried again at the next
+  look, the reason logged once;
+* anything else going wrong inside the update (a fault of the toolkit): logged as one line
+  and the file counted as handled; the watcher carries on with the next file.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import time
 from collections.abc import Callable
@@ -18,12 +31,45 @@ from pathlib import Path
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.session import Session
+from exo_ilc.session.status import printable_name
+from exo_ilc.session.store import SessionBusy
 
-__all__ = ["watch", "complete_files"]
+__all__ = ["watch", "complete_files", "check_watch_arguments"]
+
+_IGNORED_SUFFIXES = (".tmp", ".part", ".done")
 
 
 def _markers(path: Path) -> tuple[Path, Path]:
     return path.with_name(path.name + ".done"), path.with_suffix(".done")
+
+
+def _is_trial_name(name: str) -> bool:
+    return name.lower().endswith(".csv")
+
+
+def check_watch_arguments(interval: float, settle: float) -> None:
+    """Refuse look intervals and settle times that are not finite and positive.
+
+    Parameters
+    ----------
+    interval : float
+        Seconds between two looks at the inbox: finite, > 0.
+    settle : float
+        Seconds a file must stay unchanged: finite, >= 0.
+
+    Raises
+    ------
+    ExoIlcInputError
+        One line naming the option.
+    """
+    for name, value, low in (("--interval", interval, "> 0"), ("--settle", settle, ">= 0")):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ExoIlcInputError(f"{name}: {value!r} is not a number") from None
+        ok = math.isfinite(v) and (v > 0 if low == "> 0" else v >= 0)
+        if not ok:
+            raise ExoIlcInputError(f"{name}: must be a finite number {low} (s), got {value!r}")
 
 
 def complete_files(inbox: Path, seen: dict, settle: float, now: float) -> list[Path]:
@@ -50,7 +96,7 @@ def complete_files(inbox: Path, seen: dict, settle: float, now: float) -> list[P
         raise ExoIlcInputError(f"--inbox {inbox}: folder not found") from None
     for p in entries:
         name = p.name
-        if name.startswith(".") or not name.endswith(".csv") or not p.is_file():
+        if name.startswith(".") or not _is_trial_name(name) or not p.is_file():
             continue
         try:
             st = p.stat()
@@ -90,19 +136,32 @@ def watch(
         Receives one line per event.
     once : bool
         Process what is complete now, then return (the settle time is still waited for).
+        A file left pending (the session busy) is not counted.
 
     Returns
     -------
     int
         Number of files handled (added, duplicates and refused ones).
+
+    Raises
+    ------
+    ExoIlcInputError
+        ``interval`` or ``settle`` not finite and positive, or no ``inbox`` folder.
     """
+    check_watch_arguments(interval, settle)
     inbox = Path(inbox)
     if not inbox.is_dir():
         raise ExoIlcInputError(f"--inbox {inbox}: folder not found")
     seen: dict = {}
     done: dict = {}  # path -> (size, mtime_ns) handled
+    said: dict = {}  # path -> the last reason logged for a file left pending or ignored
     handled = 0
     stop = {"now": False, "busy": False}
+
+    def once_per_file(p: Path, text: str) -> None:
+        if said.get(p) != text:
+            said[p] = text
+            log(text)
 
     def on_signal(signum, frame):
         stop["now"] = True
@@ -117,6 +176,8 @@ def watch(
     try:
         while not stop["now"]:
             now = time.monotonic()
+            for p in _not_trials(inbox):
+                once_per_file(p, f"{printable_name(p.name)}: ignored: a trial is a .csv file")
             for p in complete_files(inbox, seen, settle, now):
                 try:
                     st = p.stat()
@@ -124,14 +185,23 @@ def watch(
                     continue
                 if done.get(p) == (st.st_size, st.st_mtime_ns):
                     continue
+                name = printable_name(p.name)
                 stop["busy"] = True
                 try:
-                    result = session.add(p)
-                    log(result.message())
+                    log(session.add(p).message())
+                except SessionBusy as exc:
+                    once_per_file(p, f"{name}: pending, will retry: {' '.join(str(exc).split())}")
+                    continue
                 except ExoIlcInputError as exc:
-                    log(f"{p.name}: refused: {' '.join(str(exc).split())}")
+                    log(f"{name}: refused: {' '.join(str(exc).split())}")
+                except OSError as exc:
+                    once_per_file(p, f"{name}: pending, will retry: {exc}")
+                    continue
+                except Exception as exc:  # a fault of the toolkit must not stop the watcher
+                    log(f"{name}: not added: internal error {type(exc).__name__}: {exc}")
                 finally:
                     stop["busy"] = False
+                said.pop(p, None)
                 done[p] = (st.st_size, st.st_mtime_ns)
                 handled += 1
                 if stop["now"]:
@@ -147,3 +217,16 @@ def watch(
                 signal.signal(s, h)
     log(f"stopped watching; {handled} file(s) handled")
     return handled
+
+
+def _not_trials(inbox: Path) -> list[Path]:
+    """Files of ``inbox`` that are neither trials nor ignored on purpose (named in the log)."""
+    out = []
+    with contextlib.suppress(FileNotFoundError):
+        for p in sorted(inbox.iterdir(), key=lambda p: p.name):
+            name = p.name
+            if name.startswith(".") or _is_trial_name(name) or not p.is_file():
+                continue
+            if not name.lower().endswith(_IGNORED_SUFFIXES):
+                out.append(p)
+    return out

@@ -45,3 +45,24 @@ def test_sampled_and_callable_references():
 def test_bad_references(call, match):
     with pytest.raises(ExoIlcInputError, match=match):
         call()
+
+
+def test_from_file_reads_every_csv_form_onto_one_uniform_grid(tmp_path):
+    from exo_ilc.io import csv_bytes
+
+    ref = Reference.quintic([np.pi / 2, np.pi / 4, np.pi / 6], 0.5, 1e-2)
+    body = csv_bytes(["t", "q1", "q2", "q3"], np.column_stack([ref.t + 2.0, ref.q]))
+    forms = {
+        "header.csv": body,
+        "headerless.csv": body.split(b"\n", 1)[1],
+        "spreadsheet.csv": b"\xef\xbb\xbf" + body.replace(b"\n", b"\r\n") + b"\r\n# end\r\n",
+    }
+    for name, raw in forms.items():
+        (tmp_path / name).write_bytes(raw)
+        got = Reference.from_file(tmp_path / name)
+        np.testing.assert_allclose(got.t, ref.t, rtol=0, atol=1e-12)  # shifted to start at 0
+        np.testing.assert_array_equal(got.q, ref.q)
+        assert got.name == name[:-4]
+    assert Reference.from_file(tmp_path / "header.csv", dt=5e-3).t.size == 101
+    with pytest.raises(ExoIlcInputError, match="run.dt: T = 0.5 s at dt = 1e-09 s"):
+        Reference.from_file(tmp_path / "header.csv", dt=1e-9, dt_option="run.dt")

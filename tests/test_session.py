@@ -493,7 +493,7 @@ def test_watch_processes_each_complete_file_once(session, tmp_path):
     assert "b.csv: refused" not in out  # never taken while it was being written
     assert "dup.csv: already in the session as trial 1" in out
     assert "bad.csv: refused: " in out and "missing column 'q2'" in out
-    assert "notes.txt" not in out
+    assert out.count("notes.txt") == 1 and "notes.txt: ignored: a trial is a .csv file" in out
     assert "stopped watching; 4 file(s) handled" in out
 
 

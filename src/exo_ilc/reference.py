@@ -5,6 +5,9 @@
 * :meth:`Reference.from_arrays` -- any sampled motion; missing derivatives come from a
   quintic smoothing-free interpolating spline (scipy).
 * :meth:`Reference.from_callable` -- a function of time returning q, or (q, qd, qdd).
+* :meth:`Reference.from_file` -- a CSV (with a ``t,q1,q2,q3`` header or without one) or an
+  OpenSim ``.mot``/``.sto`` file, read by :func:`exo_ilc.io.read_reference_file`, the one
+  reader every command uses.
 """
 
 from __future__ import annotations
@@ -12,12 +15,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io.tables import MAX_SAMPLES, check_sample_count
+from exo_ilc.io.tables import MAX_SAMPLES, MAX_TABLE_BYTES, check_sample_count, read_reference_file
 
 __all__ = ["Reference", "time_grid", "quintic_coefficients", "MAX_SAMPLES"]
 
@@ -211,6 +215,64 @@ class Reference:
                 raise ExoIlcInputError("a reference function returns q or (q, qd, qdd)")
             return cls(t, *out, name=name)
         return cls.from_arrays(t, out, name=name)
+
+    @classmethod
+    def from_file(
+        cls,
+        path,
+        columns=None,
+        dt: float | None = None,
+        dt_option: str = "--dt",
+        max_bytes: int = MAX_TABLE_BYTES,
+    ) -> Reference:
+        """A reference read from a file: shifted to start at 0, uniform, resampled on request.
+
+        Parameters
+        ----------
+        path : path-like
+            ``.csv`` (``t,q1,q2,q3`` with that header or without one; a UTF-8 byte order mark,
+            trailing blank and ``#`` lines accepted) or OpenSim ``.mot``/``.sto``.
+        columns : sequence of three str, optional
+            OpenSim columns for q1, q2, q3 (``-name`` flips a sign).
+        dt : float, optional
+            Sample time of the result (s): the file's grid is resampled by cubic spline
+            unless its step already equals ``dt``. The new grid's size is checked before it
+            is allocated (at most :data:`MAX_SAMPLES`).
+        dt_option : str
+            What to name when ``dt`` does not fit the motion (``--dt``, ``run.dt``).
+        max_bytes : int
+            Largest file read.
+
+        Returns
+        -------
+        Reference
+            Named after the file's stem.
+
+        Raises
+        ------
+        ExoIlcInputError
+            One line naming the file (and line, sample, column) or ``dt_option``.
+        """
+        path = Path(path)
+        t, q = read_reference_file(path, columns, max_bytes)
+        t = np.asarray(t, float) - float(t[0])
+        if t.size < 6:
+            raise ExoIlcInputError(f"{path}: a reference needs at least 6 samples, has {t.size}")
+        steps = np.diff(t)
+        mean = t[-1] / (t.size - 1)
+        worst = int(np.argmax(np.abs(steps - mean)))
+        if abs(steps[worst] - mean) > 1e-6 * mean:
+            raise ExoIlcInputError(
+                f"{path}: not uniformly sampled (step {worst + 1} is {steps[worst]:.9g} s, the "
+                f"mean {mean:.9g} s); resample it onto a uniform grid"
+            )
+        ref = cls.from_arrays(np.arange(t.size) * mean, q, name=path.stem)
+        if dt is not None and not math.isclose(ref.dt, float(dt), rel_tol=1e-9):
+            try:
+                ref = ref.resampled(float(dt))
+            except ExoIlcInputError as exc:
+                raise ExoIlcInputError(f"{dt_option}: {exc}") from None
+        return ref
 
     def resampled(self, dt: float) -> Reference:
         """The same motion on another grid (spline interpolation of q, qd, qdd).

@@ -17,7 +17,7 @@ import numpy as np
 
 from exo_ilc.control.registry import check_params
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import atomic_write_bytes, csv_bytes, read_reference_file
+from exo_ilc.io import atomic_write_bytes, csv_bytes
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
 from exo_ilc.session.formats import (
@@ -27,7 +27,7 @@ from exo_ilc.session.formats import (
     sha256_hex,
     utc_now,
 )
-from exo_ilc.session.ingest import SessionLimits, check_reference_limits, uniform_reference
+from exo_ilc.session.ingest import SessionLimits, check_reference_limits
 from exo_ilc.session.store import FORMAT, SessionStore
 
 __all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf"]
@@ -177,9 +177,8 @@ def plan_session(
     params = scenario.law_params if name == scenario.law_name else {}
     check_params(name, params, N, "law.params")
     ref_path = Path(reference)
-    t, q = read_reference_file(ref_path, columns, limits.max_file_bytes)
+    ref = Reference.from_file(ref_path, columns, dt, "--dt", limits.max_file_bytes)
     ref_raw = ref_path.read_bytes()
-    ref = uniform_reference(ref_path, t, q, dt)
     arm_cfg = scenario.config["arm"]
     anthropometric = body_mass is not None or height is not None or bool(sex)
     if urdf is None and arm_cfg["urdf"] and not anthropometric:

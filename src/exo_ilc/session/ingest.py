@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -22,7 +21,6 @@ from exo_ilc.session.formats import N
 
 __all__ = [
     "SessionLimits",
-    "uniform_reference",
     "check_reference_limits",
     "check_positions",
     "check_trial_values",
@@ -96,46 +94,6 @@ class SessionLimits:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ExoIlcInputError(f"{name} must be a finite number > 0, got {v!r}")
-
-
-def uniform_reference(path: Path, t, q, dt) -> Reference:
-    """A session's reference from a file's samples: shifted to start at 0, uniform, resampled.
-
-    Parameters
-    ----------
-    path : Path
-        The file, for messages.
-    t : (N,) array
-        Its time column (s).
-    q : (N, 3) array
-        Its positions (rad).
-    dt : float or None
-        Resample to this sample time (``--dt``); the new grid's size is checked before it is
-        allocated (:data:`exo_ilc.io.MAX_SAMPLES`).
-
-    Returns
-    -------
-    Reference
-    """
-    t = np.asarray(t, float) - float(t[0])
-    if t.size < 6:
-        raise ExoIlcInputError(f"{path}: a reference needs at least 6 samples, has {t.size}")
-    steps = np.diff(t)
-    mean = t[-1] / (t.size - 1)
-    worst = int(np.argmax(np.abs(steps - mean)))
-    if abs(steps[worst] - mean) > 1e-6 * mean:
-        raise ExoIlcInputError(
-            f"{path}: not uniformly sampled (step {worst + 1} is {steps[worst]:.9g} s, the mean "
-            f"{mean:.9g} s); resample it onto a uniform grid"
-        )
-    grid = np.arange(t.size) * mean
-    ref = Reference.from_arrays(grid, q, name=path.stem)
-    if dt is not None:
-        try:
-            ref = ref.resampled(float(dt))
-        except ExoIlcInputError as exc:
-            raise ExoIlcInputError(f"--dt: {exc}") from None
-    return ref
 
 
 def check_reference_limits(path, ref: Reference, model) -> None:

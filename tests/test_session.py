@@ -60,6 +60,24 @@ def make_session(folder: Path, duration=0.5, **kwargs) -> Session:
     return Session.create(folder, ref_file, **kwargs)
 
 
+def base_session(tmp_path_factory, name: str, trials=()) -> Path:
+    """A norm-optimal session made once per test module, with the named synthetic trials."""
+    work = tmp_path_factory.mktemp(name)
+    s = make_session(work / "S", law="norm_optimal")
+    for i, trial in enumerate(trials):
+        s.add(synthetic_trial(s, work / trial, seed=i))
+    return work / "S"
+
+
+def session_copy(base: Path, tmp_path: Path, **kwargs) -> Session:
+    """A copy of the session ``base`` in ``tmp_path / "S"``, opened: a test may change it."""
+    import shutil
+
+    dst = tmp_path / "S"
+    shutil.copytree(base, dst)
+    return Session.open(dst, **kwargs)
+
+
 def synthetic_trial(session: Session, path: Path, scale=1e-2, seed=0, extra=()) -> Path:
     """A valid trial file: the reference plus a smooth error of size ``scale`` (rad)."""
     ref = session.reference
@@ -164,11 +182,7 @@ def base(tmp_path_factory):
 
 @pytest.fixture
 def session(base, tmp_path):
-    import shutil
-
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst)
+    return session_copy(base, tmp_path)
 
 
 def test_new_writes_the_contract_files(session):

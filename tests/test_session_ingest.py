@@ -3,7 +3,6 @@ several trials are added all or none."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 
 import numpy as np
@@ -12,21 +11,24 @@ import pytest
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
-from tests.test_session import EXO_ILC, env, make_session, synthetic_trial, tree_digest
+from tests.test_session import (
+    EXO_ILC,
+    base_session,
+    env,
+    session_copy,
+    synthetic_trial,
+    tree_digest,
+)
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("ingest") / "S"
-    make_session(folder, law="norm_optimal")
-    return folder
+    return base_session(tmp_path_factory, "ingest", ())
 
 
 @pytest.fixture
 def session(base, tmp_path):
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst)
+    return session_copy(base, tmp_path)
 
 
 def _trial_with(session: Session, path, column: str, value=None, values=None):

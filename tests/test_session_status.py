@@ -11,8 +11,13 @@ import subprocess
 import pytest
 
 from exo_ilc.cli import main
-from exo_ilc.session.session import Session
-from tests.test_session import EXO_ILC, env, make_session, synthetic_trial, tree_digest
+from tests.test_session import (
+    EXO_ILC,
+    base_session,
+    env,
+    session_copy,
+    tree_digest,
+)
 
 #: Run as root without the capabilities that override file permissions: a read-only folder
 #: is then read-only for the command, as for any user.
@@ -25,19 +30,12 @@ NO_OVERRIDE = [
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    work = tmp_path_factory.mktemp("status")
-    folder = work / "S"
-    s = make_session(folder, law="norm_optimal")
-    s.add(synthetic_trial(s, work / "a|b.csv"))
-    s.add(synthetic_trial(s, work / "two\nlines.csv", seed=1))
-    return folder
+    return base_session(tmp_path_factory, "status", ("a|b.csv", "two\nlines.csv"))
 
 
 @pytest.fixture
 def session(base, tmp_path):
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst)
+    return session_copy(base, tmp_path)
 
 
 def test_a_pipe_or_newline_in_a_file_name_keeps_the_table_intact(session):

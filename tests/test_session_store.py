@@ -12,24 +12,17 @@ import pytest
 from exo_ilc.cli import main
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.session import Session
-from tests.test_session import make_session, synthetic_trial, tree_digest
+from tests.test_session import base_session, session_copy, synthetic_trial, tree_digest
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    """A session with one trial (norm-optimal: no identification, quick)."""
-    work = tmp_path_factory.mktemp("store")
-    folder = work / "S"
-    s = make_session(folder, law="norm_optimal")
-    s.add(synthetic_trial(s, work / "first.csv"))
-    return folder
+    return base_session(tmp_path_factory, "store", ("first.csv",))
 
 
 @pytest.fixture
 def session(base, tmp_path):
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst)
+    return session_copy(base, tmp_path)
 
 
 def _cli(capsys, *args):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import fcntl
 import os
-import shutil
 import threading
 
 import numpy as np
@@ -14,21 +13,17 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
 from exo_ilc.session.watch import check_watch_arguments, watch
-from tests.test_session import make_session, synthetic_trial
+from tests.test_session import base_session, make_session, session_copy, synthetic_trial
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("watch") / "S"
-    make_session(folder, law="norm_optimal")
-    return folder
+    return base_session(tmp_path_factory, "watch", ())
 
 
 @pytest.fixture
 def session(base, tmp_path):
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst, wait=0.2)
+    return session_copy(base, tmp_path, wait=0.2)
 
 
 def _inbox(tmp_path):

@@ -265,12 +265,12 @@ def read_text_table(path, max_bytes: int = MAX_TABLE_BYTES) -> str:
     Returns
     -------
     str
+        As :func:`table_text` gives it.
 
     Raises
     ------
     ExoIlcInputError
-        Missing, over the size limit, empty, binary (NUL, non-UTF-8, control characters), or
-        truncated (the last line lacks its newline).
+        Missing, over the size limit, or what :func:`table_text` refuses.
     """
     return table_text(path, _read_limited(path, max_bytes))
 

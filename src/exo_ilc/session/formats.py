@@ -82,12 +82,8 @@ def feedforward_bytes(t, u_ff, tau_ff) -> bytes:
 
     Parameters
     ----------
-    t : (N,) array
-        s.
-    u_ff : (N, 3) array
-        rad/s^2.
-    tau_ff : (N, 3) array
-        N m.
+    t, u_ff, tau_ff : arrays
+        The grid (s), u_ff (rad/s^2) and tau_ff (N m), shaped as :class:`Feedforward`'s.
     """
     return csv_bytes(FEEDFORWARD_COLUMNS, np.column_stack([t, u_ff, tau_ff]))
 

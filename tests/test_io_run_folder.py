@@ -87,3 +87,13 @@ def test_nothing_is_created_when_the_folder_is_refused(tmp_path):
     with pytest.raises(ExoIlcInputError, match="not empty and was not written by exo-ilc"):
         open_run_folder(out, "cohort")
     assert os.listdir(out) == ["thesis.tex"]
+
+
+def test_a_folder_inside_a_session_folder_is_refused(tmp_path):
+    s = tmp_path / "S"
+    s.mkdir()
+    for marker in ("session.json", ".lock"):
+        (s / marker).write_text("")
+    with pytest.raises(ExoIlcInputError, match="inside the session folder"):
+        open_run_folder(s / "records" / "run", "paper")
+    assert sorted(p.name for p in s.iterdir()) == [".lock", "session.json"]

@@ -53,3 +53,18 @@ def test_new_accepts_a_reference_as_a_spreadsheet_writes_it(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     assert "reference 501 samples" in p.stdout
+
+
+def test_new_in_a_symbolic_link_is_refused_naming_it(tmp_path):
+    ref = tmp_path / "ref.csv"
+    write_reference(ref, duration=0.5)
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    p = subprocess.run(
+        [EXO_ILC, "session", "new", str(tmp_path / "link"), "--reference", str(ref)],
+        capture_output=True,
+        text=True,
+        env=env(),
+    )
+    assert p.returncode == 2 and "a symbolic link; give the folder it points to" in p.stderr
+    assert list((tmp_path / "real").iterdir()) == []

@@ -109,3 +109,11 @@ def test_add_many_checks_every_file_before_adding_any(session, tmp_path):
     results = session.add_many([a, c, a])
     assert [(r.trial, r.duplicate) for r in results] == [(1, False), (2, False), (1, True)]
     assert [t.trial for t in session.status().trials] == [1, 2]
+
+
+def test_a_file_of_the_session_folder_is_not_a_trial(session):
+    before = tree_digest(session.root)
+    for name in ("reference.csv", "next_feedforward.csv"):
+        with pytest.raises(ExoIlcInputError, match="a file of the session folder itself"):
+            session.add(session.root / name)
+    assert tree_digest(session.root) == before

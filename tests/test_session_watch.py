@@ -107,3 +107,9 @@ def test_watch_refuses_intervals_that_are_not_finite_and_positive(
 def test_a_lock_wait_that_is_not_finite_and_positive_is_refused(base, wait):
     with pytest.raises(ExoIlcInputError, match="--wait must be a finite number >= 0"):
         Session.open(base, wait=wait)
+
+
+def test_an_inbox_inside_the_session_folder_is_refused(session):
+    for inbox in (session.root, session.root / "feedforward"):
+        with pytest.raises(ExoIlcInputError, match="inside the session folder"):
+            watch(session, inbox, once=True)

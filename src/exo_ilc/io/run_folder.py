@@ -199,6 +199,12 @@ def open_run_folder(
         raise ExoIlcInputError(
             f"{option} {str(folder)!r}: is a session folder (exo-ilc session); choose another"
         )
+    for parent in Path(os.path.abspath(folder)).parents:
+        if (parent / "session.json").is_file() and (parent / ".lock").exists():
+            raise ExoIlcInputError(
+                f"{option} {str(folder)!r}: inside the session folder {str(parent)!r}; "
+                "choose another"
+            )
     if folder.is_dir() and any(folder.iterdir()):
         marker = read_run_marker(folder)
         if marker is None:

@@ -159,8 +159,10 @@ def plan_session(
     limits = limits or SessionLimits()
     if urdf is not None and (body_mass is not None or height is not None or sex):
         raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
-    if root.exists() or root.is_symlink():
-        if root.is_symlink() or not root.is_dir():
+    if root.is_symlink():
+        raise ExoIlcInputError(f"{root}: a symbolic link; give the folder it points to")
+    if root.exists():
+        if not root.is_dir():
             raise ExoIlcInputError(f"{root}: exists and is not a folder")
         entries = {p.name for p in root.iterdir()}
         if (root / "session.json").exists():

@@ -475,6 +475,10 @@ class Session:
         self._incoming(Path(trial_path))
 
     def _incoming(self, path: Path) -> _Incoming:
+        if self.store.holds(path):
+            raise ExoIlcInputError(
+                f"{path}: a file of the session folder itself, not a recorded trial"
+            )
         text = read_text_table(path, self.limits.max_file_bytes)
         raw = text.encode()
         table = read_trial_csv(path, text=text)

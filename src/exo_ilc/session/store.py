@@ -153,6 +153,17 @@ class SessionStore:
                 )
         return self.root / name
 
+    def holds(self, path) -> bool:
+        """Whether ``path`` lies inside the session folder (symbolic links resolved).
+
+        Parameters
+        ----------
+        path : path-like
+        """
+        inside = Path(os.path.realpath(path))
+        root = Path(os.path.realpath(self.root))
+        return inside == root or root in inside.parents
+
     def check_layout(self) -> None:
         """Refuse a session whose folders (:data:`SUBFOLDERS`) are symbolic links or files."""
         for name in SUBFOLDERS:

@@ -146,12 +146,18 @@ def watch(
     Raises
     ------
     ExoIlcInputError
-        ``interval`` or ``settle`` not finite and positive, or no ``inbox`` folder.
+        ``interval`` or ``settle`` not finite and positive, no ``inbox`` folder, or an inbox
+        inside the session folder.
     """
     check_watch_arguments(interval, settle)
     inbox = Path(inbox)
     if not inbox.is_dir():
         raise ExoIlcInputError(f"--inbox {inbox}: folder not found")
+    if session.store.holds(inbox):
+        raise ExoIlcInputError(
+            f"--inbox {inbox}: inside the session folder {session.root}; the exoskeleton's "
+            "inbox is a folder of its own"
+        )
     seen: dict = {}
     done: dict = {}  # path -> (size, mtime_ns) handled
     said: dict = {}  # path -> the last reason logged for a file left pending or ignored

@@ -132,3 +132,9 @@ def test_a_damaged_session_json_is_one_line_naming_the_key(session, capsys):
     meta["limits"]["surprise"] = 1
     path.write_text(json.dumps(meta))
     _one_line_refusal(_cli(capsys, "status", session.root), "damaged key 'limits'")
+    del meta["limits"]["surprise"]
+    meta["limits"]["growth_factor"] = "2"
+    path.write_text(json.dumps(meta))
+    _one_line_refusal(
+        _cli(capsys, "status", session.root), "'limits': growth_factor must be a number, got '2'"
+    )

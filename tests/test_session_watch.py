@@ -48,6 +48,21 @@ def test_a_trial_refused_because_the_session_is_busy_is_retried(session, tmp_pat
     assert any("busy.csv: pending, will retry" in line for line in log), log
     assert sum("pending" in line for line in log) == 1, log  # said once, not every look
     assert [t.file for t in session.status().trials] == ["busy.csv"], log
+    assert log[-1] == "stopped watching; 1 file(s) handled"
+
+
+def test_a_watcher_stopped_while_the_session_is_busy_says_what_it_left(session, tmp_path):
+    inbox = _inbox(tmp_path)
+    synthetic_trial(session, inbox / "busy.csv")
+    (inbox / "busy.csv.done").touch()
+    fd = os.open(session.root / ".lock", os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    log = []
+    try:
+        assert watch(session, inbox, interval=0.1, settle=0.5, log=log.append, once=True) == 0
+    finally:
+        os.close(fd)
+    assert log[-1] == "stopped watching; 0 file(s) handled; 1 file(s) left pending, not added"
 
 
 def test_upper_case_extension_is_a_trial_and_other_files_are_named(session, tmp_path):

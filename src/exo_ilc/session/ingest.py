@@ -80,6 +80,9 @@ class SessionLimits:
     torque_factor: float = 2.0
 
     def __post_init__(self):
+        for name, v in vars(self).items():
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ExoIlcInputError(f"{name} must be a number, got {v!r}")
         if not (math.isfinite(self.growth_factor) and self.growth_factor >= 1):
             raise ExoIlcInputError(f"growth_factor must be >= 1, got {self.growth_factor!r}")
         for name in ("growth_floor", "position_margin", "rate_tolerance"):

@@ -124,7 +124,7 @@ class Session:
         self.store.check_layout()
         try:
             self.limits = SessionLimits(**self.meta["limits"])
-        except TypeError as exc:
+        except (TypeError, ExoIlcInputError) as exc:
             raise ExoIlcInputError(f"{self.store.meta_path}: damaged key 'limits': {exc}") from None
         self.wait = wait
         self._providers = providers

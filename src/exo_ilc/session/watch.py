@@ -161,6 +161,7 @@ def watch(
     seen: dict = {}
     done: dict = {}  # path -> (size, mtime_ns) handled
     said: dict = {}  # path -> the last reason logged for a file left pending or ignored
+    pending: set = set()  # files to try again (the session busy, an OSError)
     handled = 0
     stop = {"now": False, "busy": False}
 
@@ -197,17 +198,20 @@ def watch(
                     log(session.add(p).message())
                 except SessionBusy as exc:
                     once_per_file(p, f"{name}: pending, will retry: {' '.join(str(exc).split())}")
+                    pending.add(p)
                     continue
                 except ExoIlcInputError as exc:
                     log(f"{name}: refused: {' '.join(str(exc).split())}")
                 except OSError as exc:
                     once_per_file(p, f"{name}: pending, will retry: {exc}")
+                    pending.add(p)
                     continue
                 except Exception as exc:  # a fault of the toolkit must not stop the watcher
                     log(f"{name}: not added: internal error {type(exc).__name__}: {exc}")
                 finally:
                     stop["busy"] = False
                 said.pop(p, None)
+                pending.discard(p)
                 done[p] = (st.st_size, st.st_mtime_ns)
                 handled += 1
                 if stop["now"]:
@@ -221,7 +225,8 @@ def watch(
         for s, h in old.items():
             with contextlib.suppress(ValueError, TypeError):
                 signal.signal(s, h)
-    log(f"stopped watching; {handled} file(s) handled")
+    left = f"; {len(pending)} file(s) left pending, not added" if pending else ""
+    log(f"stopped watching; {handled} file(s) handled{left}")
     return handled
 
 

@@ -138,3 +138,17 @@ def test_a_damaged_session_json_is_one_line_naming_the_key(session, capsys):
     _one_line_refusal(
         _cli(capsys, "status", session.root), "'limits': growth_factor must be a number, got '2'"
     )
+
+
+def test_a_session_stored_without_hashes_still_opens_and_learns(session, tmp_path):
+    """Sessions written before the hashes were recorded: their files are read unchecked."""
+    meta_path = session.root / "session.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["hashes"], meta["arm"]["sha256"]
+    meta_path.write_text(json.dumps(meta))
+    rec_path = session.root / "records" / "000001.json"
+    rec = json.loads(rec_path.read_text())
+    del rec["next_sha256"]
+    rec_path.write_text(json.dumps(rec))
+    result = Session.open(session.root).add(synthetic_trial(session, tmp_path / "b.csv", seed=7))
+    assert result.trial == 2 and result.accepted

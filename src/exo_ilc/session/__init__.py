@@ -1,9 +1,15 @@
 """A therapy session with a real exoskeleton: recorded trials in, the next feedforward out.
 
 * :mod:`exo_ilc.session.store` -- the session folder: append-only records, atomic writes, the
-  lock that serializes commands, recovery after a crash;
-* :mod:`exo_ilc.session.session` -- :class:`~exo_ilc.session.session.Session`: create, add a
-  trial, status, the next feedforward;
+  lock that serializes commands, recovery after a crash, stored files checked by sha256;
+* :mod:`exo_ilc.session.schema` -- what ``session.json`` and the records must hold;
+* :mod:`exo_ilc.session.formats` -- the feedforward and reference CSVs, hashes;
+* :mod:`exo_ilc.session.ingest` -- what a trial must satisfy, its signals on the grid;
+* :mod:`exo_ilc.session.status` -- the status table, JSON and figure;
+* :mod:`exo_ilc.session.create` -- a new session folder, inputs checked before any write;
+* :mod:`exo_ilc.session.providers` -- the models a session offers its law;
+* :mod:`exo_ilc.session.session` -- :class:`~exo_ilc.session.session.Session`: create, add
+  trials, status, the next feedforward;
 * :mod:`exo_ilc.session.watch` -- process trial files as the exoskeleton drops them;
 * :mod:`exo_ilc.session.cli` -- ``exo-ilc session new | add | status | watch``.
 

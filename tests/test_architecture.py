@@ -12,10 +12,7 @@ import exo_ilc
 PACKAGE = Path(exo_ilc.__file__).parent
 MAX_LINES = 600
 #: Modules still over the limit, being split along their seams (this set only shrinks).
-OVER_LIMIT = {
-    "exo_ilc.io",
-    "exo_ilc.session.session",
-}
+OVER_LIMIT = {}
 
 
 def _modules() -> dict[str, Path]:

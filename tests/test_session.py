@@ -380,20 +380,24 @@ def test_growth_does_not_advance_the_session(session, tmp_path):
     assert "rejected: error grew" in st.table()
 
 
-def test_torque_limit_does_not_advance_the_session(tmp_path):
+def test_an_update_over_the_torque_limits_is_replaced_by_the_nearest_feasible_one(tmp_path):
+    """No dead end: the session advances with a feedforward whose torque keeps the limits."""
     cfg = tmp_path / "weak.toml"
     cfg.write_text("[nonlinear]\neffort_limit = [6.0, 6.0, 6.0]\n")
     s = make_session(tmp_path / "S", config=cfg)
-    first_ff = (s.root / "next_feedforward.csv").read_bytes()
     r = s.add(synthetic_trial(s, tmp_path / "a.csv", scale=0.2))  # asks for a large update
-    assert not r.accepted
-    assert (
-        r.reason.startswith("update refused: tau_ff") and "over the effort limit 6 N m" in r.reason
+    assert r.accepted and r.record["next_feedforward"] == "feedforward/ff_000001.csv"
+    ff = read_feedforward(s.root / "next_feedforward.csv")
+    # an independent check: the torque of the written feedforward along the reference (RNEA)
+    ref = s.reference
+    tau = np.array(
+        [
+            pin.rnea(s.model.model, s.model.model.createData(), a, b, c)
+            for a, b, c in zip(ref.q, ref.qd, ff.u_ff, strict=True)
+        ]
     )
-    assert (s.root / "next_feedforward.csv").read_bytes() == first_ff
-    assert r.record["next_feedforward"] == "feedforward/ff_000000.csv"
-    assert not (s.root / "feedforward" / "ff_000001.csv").exists()
-    assert s.status().trials[0].reason == r.reason
+    assert np.abs(tau).max() <= 6.0 + 1e-9
+    np.testing.assert_allclose(ff.tau_ff, tau, atol=1e-9)
 
 
 def test_status_cli_json_and_figure(session, tmp_path, capsys):

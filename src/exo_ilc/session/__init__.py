@@ -16,9 +16,11 @@
 The file contract is described in ``docs/session.md``.
 """
 
-#: The session's default law: the toolkit's best for a patient whose model is uncertain.
-#: Evidence (README, "Learning the patient"): on the nonlinear arm with masses +20 %, lengths
-#: +20 % or both changed, Newton-type ILC on the arm identified from the trials brings every
-#: joint within 1e-3 rad by trial 3 (norm-optimal on the nominal model: trials 15-23). It
-#: needs the joint torques of each trial (``tau1..tau3``).
-DEFAULT_LAW = "newton_ilc"
+from exo_ilc.control.registry import DEFAULT_SESSION_LAW
+
+#: The session's default law (the registry's ``session_default``): the toolkit's best for a
+#: patient whose model is uncertain. Evidence (docs/learning-the-patient.md): on the nonlinear
+#: arm with masses +20 %, lengths +20 % or both changed, Newton-type ILC on the arm identified
+#: from the trials brings every joint within 1e-3 rad by trial 3 (norm-optimal on the nominal
+#: model: trials 15-23). It needs the joint torques of each trial (``tau1..tau3``).
+DEFAULT_LAW = DEFAULT_SESSION_LAW

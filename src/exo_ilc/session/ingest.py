@@ -14,6 +14,7 @@ import numpy as np
 
 from exo_ilc.control.base import TrialData
 from exo_ilc.dynamics.identification import zero_phase_derivatives
+from exo_ilc.dynamics.rigid_body import inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import MAX_TABLE_BYTES
 from exo_ilc.reference import Reference
@@ -282,12 +283,7 @@ def computed_torque(model, q, qd, u) -> np.ndarray:
     (N, 3) array
         N m.
     """
-    import pinocchio as pin
-
-    m = model.model
-    data = m.createData()
-    u = np.asarray(u, float)
-    return np.array([pin.rnea(m, data, a, b, c) for a, b, c in zip(q, qd, u, strict=True)])
+    return inverse_dynamics_along(model, q, qd, np.asarray(u, float))
 
 
 def torque_violation(tau: np.ndarray, effort_limit) -> str | None:

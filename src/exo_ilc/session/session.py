@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_ilc.control.base import PDFeedback, TrialData
-from exo_ilc.control.registry import LawContext, make_law
+from exo_ilc.control.wrappers import TorqueGuard
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import read_csv_table, read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
@@ -69,6 +69,8 @@ from exo_ilc.session.ingest import (
 from exo_ilc.session.providers import default_providers
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore
+from exo_ilc.sim.setup import scenario_law
+from exo_ilc.sim.torque_map import torque_map_along
 
 __all__ = [
     "DEFAULT_LAW",
@@ -317,17 +319,23 @@ class Session:
 
     @property
     def law(self):
-        """The session's learning law (built once per :class:`Session` object)."""
+        """The session's learning law (built once per :class:`Session` object).
+
+        Built like every run's (:func:`exo_ilc.sim.setup.scenario_law`: the registry, the
+        scenario's forgetting and anti-windup), then guarded: every update is replaced by the
+        nearest feedforward whose torque along the reference keeps within the effort limits
+        (:class:`~exo_ilc.control.wrappers.TorqueGuard`), so a session never reaches a dead
+        end where each update is refused.
+        """
         if self._law is None:
             ref = self.reference
-            context = LawContext(
-                feedback=self.feedback,
-                dt=ref.dt,
-                n_samples=int(ref.t.size),
-                paper_law=self.scenario.law(),
-                providers=self.providers(),
+            law, fb = scenario_law(
+                self.scenario,
+                self.law_name,
+                self.meta.get("law_params") or {},
+                self.providers(),
+                reference=ref,
             )
-            self._law, fb = make_law(self.law_name, context, self.meta.get("law_params") or {})
             same = np.array_equal(fb.kp, self.feedback.kp) and np.array_equal(
                 fb.kv, self.feedback.kv
             )
@@ -336,6 +344,8 @@ class Session:
                     f"law {self.law_name!r} runs with other feedback gains than the scenario's; "
                     "a session needs the exoskeleton's own PD gains"
                 )
+            limits = torque_map_along(self.model, ref.q, ref.qd, self.effort_limit)
+            self._law = TorqueGuard(law, limits)
         return self._law
 
     def _tolerance(self) -> float:

@@ -22,12 +22,21 @@ from exo_ilc.config.checks import (
     choice,
     merge,
     number,
-    optional_vector,
-    per_segment,
     string,
     validate,
     vector,
     where,
+)
+from exo_ilc.config.joints import (
+    PAPER_JOINTS,
+    adapt_defaults,
+    arm_joint_names,
+    disturbance_table,
+    disturbance_terms,
+    joint_values,
+    resolve_joints,
+    segment_values,
+    tables_over_lists,
 )
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.schedules import StepSchedule
@@ -45,7 +54,8 @@ __all__ = [
     "MAX_SAMPLES",
 ]
 
-N_JOINTS = 3
+#: The paper's arm's number of joints (a scenario's own is :attr:`Scenario.n_joints`).
+N_JOINTS = PAPER_JOINTS
 #: The plants a scenario can run on.
 PLANTS = ("linearized", "nonlinear")
 PAPER_SCENARIO = "paper.toml"
@@ -103,17 +113,18 @@ SCHEMA = {
         "height": number(1.0, 2.3),
         "table": choice("winter", "de_leva"),
         "sex": choice("", "male", "female"),
+        "joints": choice(3, 7),
         "urdf": string,
     },
     "reference": {
         "type": choice("quintic", "file"),
-        "q_initial": vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
-        "q_final": vector(N_JOINTS, -2 * math.pi, 2 * math.pi),
+        "q_initial": joint_values(-2 * math.pi, 2 * math.pi),
+        "q_final": joint_values(-2 * math.pi, 2 * math.pi),
         "file": string,
     },
     "feedback": {
-        "kp": vector(N_JOINTS, 0.0, 1e6),
-        "kv": vector(N_JOINTS, 0.0, 1e6),
+        "kp": joint_values(0.0, 1e6),
+        "kv": joint_values(0.0, 1e6),
     },
     "law": {
         "type": _law_type,
@@ -126,20 +137,20 @@ SCHEMA = {
         "M1": _SCHEDULE,
         "M2": _SCHEDULE,
     },
-    "disturbance": {f"joint{j + 1}": _terms for j in range(N_JOINTS)},
+    "disturbance": disturbance_table(_terms),  # joint1..jointN or joint names
     "nonlinear": {
-        "patient_mass_factor": per_segment(0.1, 10.0),
-        "patient_length_factor": per_segment(0.5, 2.0),
-        "patient_com_shift": per_segment(-0.5, 0.5),
+        "patient_mass_factor": segment_values(0.1, 10.0),
+        "patient_length_factor": segment_values(0.5, 2.0),
+        "patient_com_shift": segment_values(-0.5, 0.5),
         "saturate": boolean,
-        "effort_limit": optional_vector(N_JOINTS, 0.0, 1e4, open_lo=True),
+        "effort_limit": joint_values(0.0, 1e4, open_lo=True, optional=True),
         "effort_fatigue": number(0.0, 0.5),
         "anti_windup": choice("freeze", "project", "off"),
         "with_disturbance": boolean,
         "engine": choice("compiled", "pinocchio"),
     },
     "initial_state": {
-        "q_offset": vector(N_JOINTS, -1.0, 1.0),
+        "q_offset": joint_values(-1.0, 1.0),
         "offset_sigma": number(0.0, 1.0),
     },
     "measurement": {
@@ -155,8 +166,8 @@ SCHEMA = {
         "capacity_end": number(0.0, 1.0),
         "capacity_trials": number(1, 100_000, integer=True),
         "retention": number(0.0, 1.0, open_lo=True),
-        "error_gain": vector(N_JOINTS, 0.0, 1e6),
-        "velocity_gain": vector(N_JOINTS, 0.0, 1e6),
+        "error_gain": joint_values(0.0, 1e6),
+        "velocity_gain": joint_values(0.0, 1e6),
         "lead": number(0.0, 10.0),
         "slacking": number(0.0, 1.0),
         "initial_effort": number(0.0, 1.0),
@@ -166,6 +177,11 @@ SCHEMA = {
         "max_abs_qd": number(0.0, 1e6, open_lo=True),
     },
 }
+
+
+def _resolve(base_dir: Path | None, name: str) -> Path:
+    p = Path(name)
+    return p if p.is_absolute() or base_dir is None else base_dir / p
 
 
 def _read_toml(path: Path) -> dict:
@@ -199,14 +215,25 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     with shipped.open("rb") as fh:
         base = tomllib.load(fh)
     base = validate(base, SCHEMA, (), PAPER_SCENARIO)
-    source = PAPER_SCENARIO
-    if path is not None:
-        path = Path(path)
-        user = validate(_read_toml(path), SCHEMA, (), str(path))
-        base = merge(base, user)
-        source = str(path)
-        _check_used(user, base, source)
-    return Scenario(base, source, Path(path).parent if path is not None else None)
+    if path is None:
+        return Scenario(base)
+    path = Path(path)
+    source, base_dir = str(path), path.parent
+    user = validate(_read_toml(path), SCHEMA, (), source)
+    arm = merge(base["arm"], user.get("arm", {}))
+    if user.get("arm", {}).get("joints") is not None and arm["urdf"]:
+        raise ExoIlcInputError(
+            f"{source}: arm.joints: read for the anthropometric arm only; with arm.urdf set "
+            "the URDF's joints are used (remove the key)"
+        )
+    names = arm_joint_names(arm, lambda name: _resolve(base_dir, name))
+    try:
+        defaults = tables_over_lists(adapt_defaults(base, len(names)), user, names)
+    except ExoIlcInputError as exc:
+        raise ExoIlcInputError(f"{source}: {exc}") from None
+    config = merge(defaults, user)
+    _check_used(user, config, source)
+    return Scenario(config, source, base_dir)
 
 
 #: The keys of ``[law]`` that only the paper's law reads.
@@ -300,12 +327,19 @@ class Scenario:
                 StepSchedule.from_table(law[key]["thresholds"], law[key]["values"])
             except ExoIlcInputError as exc:
                 raise ExoIlcInputError(f"{self.source}: law.{key}: {exc}") from None
-        from exo_ilc.control.registry import check_params
-
-        check_params(law["type"], law["params"], N_JOINTS, f"{self.source}: law.params")
         arm = self.config["arm"]
         if arm["table"] == "de_leva" and arm["sex"] == "":
             raise ExoIlcInputError(f"{self.source}: arm.sex: de Leva's table needs male/female")
+        try:
+            self._joint_names = arm_joint_names(arm, self.resolve)
+        except ExoIlcInputError as exc:
+            raise ExoIlcInputError(f"{self.source}: {exc}") from None
+        params = self.arm_parameters()
+        segments = None if params is None else tuple(seg.name for seg in params.segments)
+        self.config = resolve_joints(self.config, self._joint_names, segments, self.source)
+        from exo_ilc.control.registry import check_params
+
+        check_params(law["type"], self.law_params, self.n_joints, f"{self.source}: law.params")
         if self.config["reference"]["type"] == "file" and not self.config["reference"]["file"]:
             raise ExoIlcInputError(f"{self.source}: reference.file: needed by type = 'file'")
 
@@ -370,8 +404,17 @@ class Scenario:
         -------
         Path
         """
-        p = Path(name)
-        return p if p.is_absolute() or self.base_dir is None else self.base_dir / p
+        return _resolve(self.base_dir, name)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The arm's joints, in the order of q (from the URDF, or the anthropometric arm's)."""
+        return self._joint_names
+
+    @property
+    def n_joints(self) -> int:
+        """The arm's number of joints (``[arm] joints``, or the URDF's)."""
+        return len(self._joint_names)
 
     @property
     def iterations(self) -> int:
@@ -397,11 +440,12 @@ class Scenario:
                 table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
         except (OSError, ValueError) as exc:
             raise ExoIlcInputError(f"{where}: cannot read it: {exc}") from None
+        n = self.n_joints
         if table.size == 0:
-            raise ExoIlcInputError(f"{where}: no data rows (expected columns t, q1..q{N_JOINTS})")
-        if table.shape[1] != N_JOINTS + 1:
+            raise ExoIlcInputError(f"{where}: no data rows (expected columns t, q1..q{n})")
+        if table.shape[1] != n + 1:
             raise ExoIlcInputError(
-                f"{where}: expected columns t, q1..q{N_JOINTS}, got {table.shape[1]} columns"
+                f"{where}: expected columns t, q1..q{n}, got {table.shape[1]} columns"
             )
         bad = np.argwhere(~np.isfinite(table))
         if bad.size:
@@ -468,22 +512,32 @@ class Scenario:
             key: StepSchedule.from_table(cfg[key]["thresholds"], cfg[key]["values"])
             for key in ("M", "M1", "M2")
         }
-        return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=N_JOINTS, options=options)
+        return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=self.n_joints, options=options)
 
     law = paper_law  # the name callers not yet moved to paper_law() use
 
     def disturbance(self) -> Disturbance:
-        """eta(t) of eq. (19)."""
-        cfg = self.config["disturbance"]
-        return Disturbance([cfg.get(f"joint{j + 1}", []) for j in range(N_JOINTS)])
+        """eta(t): the paper's eq. (19) on its arm; on other arms none unless the file has one.
+
+        ``[disturbance]`` keys are ``joint1 .. jointN`` or joint names.
+        """
+        return Disturbance(disturbance_terms(self.config["disturbance"], self.joint_names))
 
     def arm_parameters(self):
-        """The nominal arm's parameters (None when a URDF file is given)."""
+        """The nominal arm's parameters (None when a URDF file is given).
+
+        :class:`~exo_ilc.arm.ArmParameters` for the paper's three joints,
+        :class:`~exo_ilc.arm.LimbParameters` for ``[arm] joints = 7``.
+        """
         from exo_ilc.arm import arm_from_anthropometry
 
         cfg = self.config["arm"]
         if cfg["urdf"]:
             return None
         return arm_from_anthropometry(
-            cfg["body_mass"], cfg["height"], sex=cfg["sex"] or None, table=cfg["table"]
+            cfg["body_mass"],
+            cfg["height"],
+            sex=cfg["sex"] or None,
+            table=cfg["table"],
+            joints=cfg.get("joints", N_JOINTS),
         )

@@ -74,7 +74,12 @@ __all__ = [
 
 
 def _per_joint(x, n: int, name: str, lo: float = 0.0) -> np.ndarray:
-    a = np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
+    a = np.asarray(x, dtype=float)
+    if a.ndim > 1 or a.size not in (1, n):
+        raise ExoIlcInputError(
+            f"patient.{name}: expected one number or {n} (one per joint), got {x!r}"
+        )
+    a = np.broadcast_to(a.reshape(-1), (n,)).copy()
     if not np.all(np.isfinite(a)) or np.any(a < lo):
         raise ExoIlcInputError(f"patient.{name}: expected numbers >= {lo}, got {x!r}")
     return a
@@ -96,11 +101,11 @@ class PatientParams:
         f of Emken et al., in (0, 1]: the fraction of last trial's torque kept (default 0.99,
         close to the retention of the slow adaptation process, 0.992 per trial, of Smith,
         Ghazizadeh, Shadmehr 2006, PLoS Biol. 4:e179).
-    error_gain : (3,) array
+    error_gain : float or (n,) array
         Ge (1/s^2: rad/s^2 of corrective acceleration per rad of error, through the
-        patient's inertia), per joint (default 50).
-    velocity_gain : (3,) array
-        Gv (1/s), per joint (default 5).
+        patient's inertia): one for every joint or one per joint (default 50).
+    velocity_gain : float or (n,) array
+        Gv (1/s), likewise (default 5).
     lead : float
         L (s), how far ahead the patient reads last trial's error (default 0).
     slacking : float
@@ -114,8 +119,8 @@ class PatientParams:
     capacity_end: float = 0.0
     capacity_trials: int = 1
     retention: float = 0.99
-    error_gain: tuple = (50.0, 50.0, 50.0)
-    velocity_gain: tuple = (5.0, 5.0, 5.0)
+    error_gain: float | tuple = 50.0
+    velocity_gain: float | tuple = 5.0
     lead: float = 0.0
     slacking: float = 0.0
     initial_effort: float = 0.5

@@ -6,9 +6,11 @@ A virtual patient has
   built from them with an anthropometric table (:func:`exo_ilc.arm.arm_from_anthropometry`,
   de Leva 1996 by default);
 * a true arm that deviates from that nominal model, segment by segment (upper arm,
-  forearm + hand): a factor on the segment mass, a factor on the segment length and a shift of
-  the mass centre along the segment (a fraction of its length), as
-  :meth:`exo_ilc.arm.ArmParameters.scaled` applies them;
+  forearm + hand on the paper's three-joint arm; upper arm, forearm, hand on the seven-joint
+  arm, ``Population(joints=7)``): a factor on the segment mass, a factor on the segment length
+  and a shift of the mass centre along the segment (a fraction of its length), as
+  :meth:`exo_ilc.arm.ArmParameters.scaled` and :meth:`exo_ilc.arm.LimbParameters.scaled`
+  apply them;
 * optionally an actuator strength: a factor on the effort limits of the exoskeleton's joints
   (the torques are then clipped there).
 
@@ -40,7 +42,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from exo_ilc.arm import ArmParameters, arm_from_anthropometry
+from exo_ilc.arm import (
+    DEFAULT_LIMITS,
+    SEVEN_JOINTS,
+    ArmParameters,
+    LimbParameters,
+    arm_from_anthropometry,
+)
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -105,8 +113,13 @@ class Population:
     strength_cv : float
         Coefficient of variation of the actuator strength (log-normal, mean 1); 0 (default)
         means no torque limit is applied.
-    effort_limit : (3,) tuple of float
-        Joint torque limits (N m) at strength 1.
+    effort_limit : (n,) tuple of float, optional
+        Joint torque limits (N m) at strength 1; default the anthropometric arm's own
+        (40, 40, 30 N m for three joints; :data:`~exo_ilc.arm.SEVEN_JOINTS` for seven).
+    joints : {3, 7}
+        The anthropometric arm the patients have (:func:`~exo_ilc.arm.arm_from_anthropometry`):
+        3, the paper's (segments upper arm and forearm + hand), or 7 (upper arm, forearm,
+        hand).
     """
 
     male_fraction: float = 0.5
@@ -119,9 +132,20 @@ class Population:
     segment_length_cv: float = 0.03
     com_shift_sd: float = 0.02
     strength_cv: float = 0.0
-    effort_limit: tuple = (40.0, 40.0, 30.0)
+    effort_limit: tuple | None = None
+    joints: int = 3
 
     def __post_init__(self):
+        if self.joints not in (3, 7):
+            raise ExoIlcInputError(f"population joints must be 3 or 7, got {self.joints!r}")
+        if self.effort_limit is None:
+            limits = DEFAULT_LIMITS if self.joints == 3 else [lim for _, _, lim in SEVEN_JOINTS]
+            object.__setattr__(self, "effort_limit", tuple(lim.effort for lim in limits))
+        if len(self.effort_limit) != self.joints:
+            raise ExoIlcInputError(
+                f"population effort_limit: expected {self.joints} numbers (one per joint), "
+                f"got {len(self.effort_limit)}"
+            )
         if not 0.0 <= self.male_fraction <= 1.0:
             raise ExoIlcInputError(f"population male_fraction {self.male_fraction!r} not in [0, 1]")
         if not -1.0 < self.height_mass_correlation < 1.0:
@@ -142,6 +166,8 @@ class Population:
         out["height_range"] = list(self.height_range)
         out["mass_range"] = list(self.mass_range)
         out["effort_limit"] = list(self.effort_limit)
+        if self.joints == 3:  # the paper's arm describes itself as before (cohorts resume)
+            del out["joints"]
         return out
 
 
@@ -158,18 +184,21 @@ class VirtualPatient:
         kg, as measured.
     height : float
         m, as measured.
-    mass_factor, length_factor, com_shift : (float, float)
+    mass_factor, length_factor, com_shift : tuple of float
         Deviation of the true arm from the nominal one, per segment (upper arm, forearm +
-        hand); see :meth:`exo_ilc.arm.ArmParameters.scaled`.
+        hand; with seven joints upper arm, forearm, hand); see
+        :meth:`exo_ilc.arm.ArmParameters.scaled`.
     strength : float or None
         Factor on the effort limits (None: no limit applied).
-    effort_limit : (3,) tuple of float or None
+    effort_limit : (n,) tuple of float or None
         The patient's joint torque limits (N m), ``strength`` times the population's.
     table : str
         Anthropometric table of the nominal model.
     noise_seed : int
         Seed of what varies from trial to trial in this patient's runs (sensor noise,
         random initial offsets, a trial-varying disturbance), if the scenario has any.
+    joints : {3, 7}
+        The anthropometric arm (:func:`~exo_ilc.arm.arm_from_anthropometry`).
     """
 
     index: int
@@ -183,12 +212,15 @@ class VirtualPatient:
     effort_limit: tuple | None = None
     table: str = "de_leva"
     noise_seed: int = 0
+    joints: int = 3
 
-    def nominal_parameters(self) -> ArmParameters:
+    def nominal_parameters(self) -> ArmParameters | LimbParameters:
         """The model the clinic can build: the table's arm for this sex, mass and height."""
-        return arm_from_anthropometry(self.body_mass, self.height, sex=self.sex, table=self.table)
+        return arm_from_anthropometry(
+            self.body_mass, self.height, sex=self.sex, table=self.table, joints=self.joints
+        )
 
-    def true_parameters(self) -> ArmParameters:
+    def true_parameters(self) -> ArmParameters | LimbParameters:
         """The patient's real arm: the nominal one with this patient's deviations."""
         return self.nominal_parameters().scaled(
             mass_factor=list(self.mass_factor),
@@ -216,6 +248,7 @@ class VirtualPatient:
             "height": float(self.height),
             "sex": self.sex,
             "table": self.table,
+            "joints": self.joints,
             "urdf": "",
         }
         return {"arm": arm, "nonlinear": nonlinear}
@@ -231,8 +264,10 @@ def draw_patient(index: int, rng: np.random.Generator, population: Population) -
     """Draw one patient from its own random stream.
 
     The draws are made in a fixed order (sex, two height/mass normals, six segment normals,
-    one strength normal, the noise seed) whatever the options, so that switching e.g. the
-    strength on does not change the other values.
+    one strength normal, the noise seed, then with seven joints three for the hand) whatever
+    the options, so that switching e.g. the strength on does not change the other values, and
+    patient i of a seven-joint cohort is the person of the three-joint cohort (sex, height,
+    body mass, upper arm and forearm deviations, noise seed), with a hand of their own.
 
     Parameters
     ----------
@@ -251,15 +286,20 @@ def draw_patient(index: int, rng: np.random.Generator, population: Population) -
     z_seg = rng.standard_normal(6)
     z_strength = rng.standard_normal()
     noise_seed = int(rng.integers(0, 2**63 - 1))
+    if p.joints == 7:  # the hand, drawn last: the draws above are the three-joint patient's
+        z_hand = rng.standard_normal(3)
+        z_seg = np.insert(z_seg, [2, 4, 6], z_hand)  # (upper arm, forearm, hand) x 3
+    segments = len(z_seg) // 3
     sex = "male" if u_sex < p.male_fraction else "female"
     s = p.sexes[sex]
     height = float(np.clip(s.height_mean + s.height_sd * z_h, *p.height_range))
     rho = p.height_mass_correlation
     mass = _lognormal(rng, s.mass_mean, s.mass_cv, rho * z_h + math.sqrt(1 - rho * rho) * z_m)
     mass = float(np.clip(mass, *p.mass_range))
-    mass_factor = tuple(_lognormal(rng, 1.0, p.segment_mass_cv, z) for z in z_seg[:2])
-    length_factor = tuple(_lognormal(rng, 1.0, p.segment_length_cv, z) for z in z_seg[2:4])
-    com_shift = tuple(float(p.com_shift_sd * np.clip(z, -3.0, 3.0)) for z in z_seg[4:])
+    z_mass, z_length, z_com = (z_seg[i * segments : (i + 1) * segments] for i in range(3))
+    mass_factor = tuple(_lognormal(rng, 1.0, p.segment_mass_cv, z) for z in z_mass)
+    length_factor = tuple(_lognormal(rng, 1.0, p.segment_length_cv, z) for z in z_length)
+    com_shift = tuple(float(p.com_shift_sd * np.clip(z, -3.0, 3.0)) for z in z_com)
     strength = limit = None
     if p.strength_cv > 0:
         strength = _lognormal(rng, 1.0, p.strength_cv, z_strength)
@@ -276,6 +316,7 @@ def draw_patient(index: int, rng: np.random.Generator, population: Population) -
         effort_limit=limit,
         table=p.table,
         noise_seed=noise_seed,
+        joints=p.joints,
     )
 
 

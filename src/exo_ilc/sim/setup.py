@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_ilc.config.checks import check_number
-from exo_ilc.config.scenario import N_JOINTS, Scenario
+from exo_ilc.config.scenario import Scenario
 from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
 from exo_ilc.control.registry import REGISTRY, LawContext, LawWrappers, make_law
 from exo_ilc.dynamics.identification import zero_phase_derivatives
@@ -66,6 +66,10 @@ class ScenarioArms:
 def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> ScenarioArms:
     """The nominal arm and the patient's (derived from the mismatch factors).
 
+    The anthropometric arm (``[arm] joints``, 3 or 7) is scaled segment by segment
+    (:meth:`~exo_ilc.arm.LimbParameters.scaled`); the arm of ``[arm] urdf`` takes one mass
+    factor (:meth:`~exo_ilc.dynamics.rigid_body.ArmModel.with_scaled_masses`).
+
     Parameters
     ----------
     scenario : Scenario
@@ -88,8 +92,11 @@ def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> Scenari
     if params is None:
         urdf = scenario.resolve(scenario.config["arm"]["urdf"])
         nominal = ArmModel.load(urdf)
-        if nominal.nq != N_JOINTS:
-            raise ExoIlcInputError(f"arm.urdf {str(urdf)!r}: needs {N_JOINTS} joints")
+        if nominal.joint_names != scenario.joint_names:  # the file changed since it was read
+            raise ExoIlcInputError(
+                f"arm.urdf {str(urdf)!r}: joints {', '.join(nominal.joint_names)}, the scenario "
+                f"was checked for {', '.join(scenario.joint_names)}"
+            )
         for key, value, neutral in (
             ("patient_length_factor", length, 1.0),
             ("patient_com_shift", shift, 0.0),
@@ -139,7 +146,7 @@ def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None)
     bound = StateBound(safety["max_abs_q"], safety["max_abs_qd"])
     disturbance = scenario.disturbance()
     if name == "linearized":
-        return LinearizedPlant(N_JOINTS, disturbance, bound)
+        return LinearizedPlant(scenario.n_joints, disturbance, bound)
     if name == "nonlinear":
         if arms is None:
             raise ExoIlcInputError("the nonlinear plant needs the scenario's arms")

@@ -3,10 +3,13 @@
 The number of joints and their names come from the arm (:func:`arm_joint_names`): the
 anthropometric arm of ``[arm] joints`` (3, the paper's, or 7), or the serial chain of
 ``[arm] urdf``. A per-joint key (:data:`PER_JOINT_KEYS`) takes a list of one number per joint,
-in the order of q, or a table keyed by joint name::
+in the order of q, a table keyed by joint name, or one number for every joint::
 
     kp = [10.0, 25.0, 2.0]
     kp = { shoulder_abduction = 10.0, shoulder_flexion = 25.0, elbow_flexion = 2.0 }
+    kp = 100.0
+
+A table given over a list changes the joints it names and keeps the others' values.
 
 A per-segment key of ``[nonlinear]`` (:data:`PER_SEGMENT_KEYS`) takes one number or one per
 segment of the anthropometric arm (upper arm, forearm + hand; or upper arm, forearm, hand),
@@ -64,16 +67,18 @@ PER_SEGMENT_KEYS = ("patient_mass_factor", "patient_length_factor", "patient_com
 
 
 def _numbers_check(lo, hi, open_lo, minlen: int, what: str):
-    """A check of a list of numbers or a table of numbers keyed by name (names unchecked)."""
+    """A check of a number, a list of numbers or a table of them by name (names unchecked)."""
     item = number(lo, hi, open_lo=open_lo)
 
     def check(value, path):
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return item(value, path)
         if isinstance(value, dict):
             return {str(k): item(v, (*path[:-1], f"{path[-1]}.{k}")) for k, v in value.items()}
         if not isinstance(value, list):
             raise ExoIlcInputError(
-                f"{where(path)}: expected a list of numbers or a table keyed by {what} name, "
-                f"got {value!r}"
+                f"{where(path)}: expected a number, a list of numbers or a table keyed by "
+                f"{what} name, got {value!r}"
             )
         if len(value) < minlen:
             raise ExoIlcInputError(f"{where(path)}: expected at least {minlen} entries")
@@ -83,7 +88,7 @@ def _numbers_check(lo, hi, open_lo, minlen: int, what: str):
 
 
 def joint_values(lo=-math.inf, hi=math.inf, open_lo=False, optional=False):
-    """A schema check of a per-joint key: a list of numbers or a table keyed by joint name.
+    """A schema check of a per-joint key: a list, a table keyed by joint name, or a number.
 
     The number of entries and the names are checked against the arm by
     :func:`resolve_joints`.
@@ -108,13 +113,7 @@ def segment_values(lo, hi):
     lo, hi : float
         The range of each entry.
     """
-    one = number(lo, hi)
-    each = _numbers_check(lo, hi, False, 1, "segment")
-
-    def check(value, path):
-        return each(value, path) if isinstance(value, list | dict) else one(value, path)
-
-    return check
+    return _numbers_check(lo, hi, False, 1, "segment")
 
 
 def disturbance_table(terms_check: Callable):
@@ -136,10 +135,9 @@ def disturbance_table(terms_check: Callable):
 
 @lru_cache(maxsize=32)
 def _urdf_joint_names(path: str, stamp: tuple) -> tuple[str, ...]:
-    from exo_ilc.urdf import build_models
+    from exo_ilc.dynamics.rigid_body import ArmModel
 
-    model = build_models(path, geometry=False).model
-    return tuple(model.names[1:])
+    return ArmModel.load(path).joint_names  # what the run loads: refused here, not later
 
 
 def arm_joint_names(arm: Mapping, resolve: Callable[[str], Path]) -> tuple[str, ...]:
@@ -241,9 +239,11 @@ def tables_over_lists(base: dict, user: dict, names: tuple[str, ...]) -> dict:
 
 
 def _as_list(value, names: tuple[str, ...], key: str, what: str, optional: bool) -> list:
-    """``value`` (a list or a table by name) as a list in the order of ``names``."""
+    """``value`` (a number, a list or a table by name) as a list in the order of ``names``."""
     listed = ", ".join(names)
     n = len(names)
+    if not isinstance(value, list | dict):
+        return [value] * n
     if isinstance(value, dict):
         for name in value:
             if name not in names:
@@ -290,18 +290,19 @@ def resolve_joints(
     """
     out = {table: dict(values) for table, values in config.items()}
     n = len(names)
+    unset = [f"{table}.{key}" for table, key, _ in PER_JOINT_KEYS if out[table][key] is None]
+    if unset:
+        raise ExoIlcInputError(
+            f"{source}: {', '.join(unset)}: the arm has {n} joints and the paper's values are "
+            f"for its {PAPER_JOINTS}: give {n} each (a list, or a table by joint name)"
+        )
     try:
         for table, key, optional in PER_JOINT_KEYS:
-            value, path = out[table][key], f"{table}.{key}"
-            if value is None:
-                raise ExoIlcInputError(
-                    f"{path}: the arm has {n} joints and the paper's values are for its "
-                    f"{PAPER_JOINTS}: give {n} (a list, or a table by joint name)"
-                )
-            out[table][key] = _as_list(value, names, path, "joint", optional)
+            path = f"{table}.{key}"
+            out[table][key] = _as_list(out[table][key], names, path, "joint", optional)
         for key in PER_SEGMENT_KEYS:
             value = out["nonlinear"][key]
-            if isinstance(value, list | dict) and segments is not None:
+            if isinstance(value, list | dict) and segments is not None:  # a number: all
                 value = _as_list(value, segments, f"nonlinear.{key}", "segment", False)
             out["nonlinear"][key] = value
         params = dict(out["law"]["params"])

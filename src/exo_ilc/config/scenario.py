@@ -226,8 +226,8 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
             f"{source}: arm.joints: read for the anthropometric arm only; with arm.urdf set "
             "the URDF's joints are used (remove the key)"
         )
-    names = arm_joint_names(arm, lambda name: _resolve(base_dir, name))
     try:
+        names = arm_joint_names(arm, lambda name: _resolve(base_dir, name))
         defaults = tables_over_lists(adapt_defaults(base, len(names)), user, names)
     except ExoIlcInputError as exc:
         raise ExoIlcInputError(f"{source}: {exc}") from None

@@ -214,3 +214,13 @@ def test_torque_map_inverts_the_computed_torque(short):
     back = np.array([pin.rnea(model, data, *x) for x in zip(ref.q, ref.qd, u, strict=True)])
     np.testing.assert_allclose(back, tau, atol=1e-9)  # eq. (9) with u: A(q_d) u + n = tau
     assert law_providers(build_plant(short[0], "linearized"), ref) == {}
+
+
+def test_a_patient_gain_of_the_wrong_length_is_one_line(short):
+    _, ref, plant, _ = short
+    patient = Patient(PatientParams(capacity_end=0.5, error_gain=(40.0, 30.0)))
+    with pytest.raises(ExoIlcInputError, match=r"^patient.error_gain: expected one number or 3"):
+        patient.start(plant, ref)
+    one = Patient(PatientParams(capacity_end=0.5, error_gain=40.0))  # one for every joint
+    one.start(plant, ref)
+    assert one.ge.tolist() == [40.0, 40.0, 40.0]

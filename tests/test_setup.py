@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from exo_ilc.sim.learning import StopReason
 from exo_ilc.sim.setup import setup_run
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.004}}
+ARM7_URDF = Path(__file__).resolve().parents[1] / "urdf" / "exo_arm7.urdf"
 
 
 def _scenario(tmp_path, text: str = ""):
@@ -74,3 +77,93 @@ def test_the_paper_job_compare_and_a_setup_agree_on_the_same_run(tmp_path):
     direct = setup_run(scenario).run(3)
     for run in (case, direct):
         np.testing.assert_array_equal(run.records["max_abs_error"], paper.records["max_abs_error"])
+
+
+SEVEN_GAINS = (
+    "[reference]\nq_final = [0.5, 0.4, 0.3, 0.6, 0.2, 0.1, 0.1]\n"
+    "[feedback]\nkp = [10.0, 25.0, 5.0, 2.0, 2.0, 2.0, 2.0]\n"
+    "kv = [4.6, 15.0, 5.0, 6.0, 3.0, 3.0, 3.0]\n"
+    '[disturbance]\nelbow_flexion = [{ type = "sin", amplitude = 0.2, omega = 3.14159 }]\n'
+)
+
+
+def _four_joint_urdf(folder) -> str:
+    """A four-joint arm (shoulder abduction and flexion, elbow, wrist deviation) as a URDF."""
+    from dataclasses import replace
+
+    from exo_ilc.arm import arm_from_anthropometry
+    from exo_ilc.urdf import write_arm_urdf
+
+    seven = arm_from_anthropometry(joints=7)
+    by_name = {j.name: j for j in seven.joints}
+    upper, fore = by_name["shoulder_internal_rotation"].child, by_name["forearm_pronation"].child
+    joints = (
+        by_name["shoulder_abduction"],
+        replace(by_name["shoulder_flexion"], child=upper),
+        replace(by_name["elbow_flexion"], child=fore),
+        by_name["wrist_radial_deviation"],
+    )
+    return str(write_arm_urdf(replace(seven, joints=joints, name="arm4"), folder / "arm4.urdf"))
+
+
+@pytest.mark.parametrize("arm", ["joints = 7", "urdf7", "urdf4"])
+def test_arms_of_four_and_seven_joints_learn_on_the_linearized_plant(tmp_path, arm):
+    if arm == "urdf7":
+        arm = f'urdf = "{ARM7_URDF}"'
+    gains = SEVEN_GAINS
+    if arm == "urdf4":
+        arm = f'urdf = "{_four_joint_urdf(tmp_path)}"'
+        gains = "[reference]\nq_final = [0.5, 0.4, 0.6, 0.2]\n[feedback]\nkp = 10.0\nkv = 6.0\n"
+    scenario = _scenario(tmp_path, f"[arm]\n{arm}\n" + gains)
+    n = scenario.n_joints
+    assert n in (4, 7)
+    for law in ("pd_type", "norm_optimal"):
+        setup = setup_run(scenario, "linearized", law=law)
+        assert setup.plant.n == n and setup.reference.n == n
+        errors = setup.run(3).records["max_abs_error"]
+        assert errors.shape == (3, n)
+        assert np.all(errors[-1] < 0.8 * errors[0]), (law, errors)
+
+
+@pytest.fixture(scope="module")
+def seven_joint_nonlinear(tmp_path_factory):
+    """newton_ilc on the 7-joint arm with segment masses +20 %, on both engines (1 s, 4 ms)."""
+    tmp = tmp_path_factory.mktemp("seven")
+    scenario = _scenario(tmp, "[arm]\njoints = 7\n" + SEVEN_GAINS)
+    runs = {}
+    for engine in ("compiled", "pinocchio"):
+        s = scenario.overridden({"nonlinear": {"engine": engine}}, "--engine")
+        runs[engine] = setup_run(s, "nonlinear", law="newton_ilc", seed=3).run(3)
+    return scenario, runs
+
+
+def test_the_seven_joint_arm_learns_on_the_nonlinear_plant_with_both_engines(seven_joint_nonlinear):
+    _, runs = seven_joint_nonlinear
+    compiled = runs["compiled"].records["max_abs_error"]
+    assert compiled.shape == (3, 7) and runs["compiled"].stop is not StopReason.NOT_RUN
+    assert compiled[-1].max() < 1e-3 < compiled[0].max()
+    np.testing.assert_allclose(compiled, runs["pinocchio"].records["max_abs_error"], atol=1e-9)
+
+
+def test_the_patient_of_an_arm_is_scaled_segment_by_segment_or_by_one_factor(tmp_path):
+    from exo_ilc.sim.setup import build_arms
+
+    seven = _scenario(
+        tmp_path,
+        "[arm]\njoints = 7\n" + SEVEN_GAINS + "[nonlinear]\n"
+        "patient_mass_factor = { upper_arm = 1.0, forearm = 1.0, hand = 1.5 }\n",
+    )
+    arms = build_arms(seven)
+    mass = {  # link name -> (nominal, patient) mass
+        name: (arms.nominal.model.inertias[i].mass, arms.patient.model.inertias[i].mass)
+        for i, name in enumerate(arms.nominal.model.names)
+    }
+    assert mass["wrist_radial_deviation"][1] == pytest.approx(
+        1.5 * mass["wrist_radial_deviation"][0]
+    )
+    assert mass["elbow_flexion"][1] == pytest.approx(mass["elbow_flexion"][0])
+    urdf = _scenario(tmp_path, f'[arm]\nurdf = "{ARM7_URDF}"\n' + SEVEN_GAINS)
+    arms = build_arms(urdf)  # the paper's default factor 1.2, on every body of the URDF
+    nominal = [inertia.mass for inertia in arms.nominal.model.inertias]
+    patient = [inertia.mass for inertia in arms.patient.model.inertias]
+    np.testing.assert_allclose(patient, 1.2 * np.asarray(nominal))

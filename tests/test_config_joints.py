@@ -133,6 +133,16 @@ def test_the_seven_joint_disturbance_by_name_or_number(tmp_path):
         ),
         ('[arm]\nurdf = "none.urdf"\n', "arm.urdf: URDF file not found"),
         (
+            f'[arm]\nurdf = "{ARM7_URDF}"\n'
+            + GAINS7
+            + "[nonlinear]\npatient_mass_factor = [1.0, 1.2]\n",
+            "nonlinear.patient_mass_factor: per-segment factors need the anthropometric arm",
+        ),
+        (
+            f'[arm]\nurdf = "{ARM7_URDF}"\n' + GAINS7 + "[nonlinear]\npatient_com_shift = 0.1\n",
+            "nonlinear.patient_com_shift: only the anthropometric arm can be changed so",
+        ),
+        (
             "[law]\ntype = 'pd_type'\nparams = { gd = { elbow_flexion = 1.0 } }\n",
             "law.params.gd: joint 'shoulder_abduction' not given",
         ),
@@ -149,3 +159,21 @@ def test_an_override_is_checked_against_the_arm(tmp_path):
     assert s.overridden({"feedback": {"kp": 4.0}}, "--kp").config["feedback"]["kp"] == [4.0] * 7
     with pytest.raises(ExoIlcInputError, match="^.*: feedback.kp: expected 7 entries"):
         s.overridden({"feedback": {"kp": [1.0, 2.0, 3.0]}}, "--kp")
+
+
+def test_a_reference_file_has_a_column_per_joint_of_the_arm(tmp_path):
+    t = np.linspace(0.0, 1.0, 251)
+    q = np.outer(np.sin(np.pi * t) ** 2, np.linspace(0.1, 0.7, 7))
+    np.savetxt(tmp_path / "reach7.csv", np.column_stack([t, q]), delimiter=",")
+    np.savetxt(tmp_path / "reach3.csv", np.column_stack([t, q[:, :3]]), delimiter=",")
+    text = "[run]\nduration = 1.0\ndt = 0.004\n[arm]\njoints = 7\n" + GAINS7
+
+    def from_file(name):
+        return _load(
+            tmp_path,
+            text.replace("[reference]\n", f'[reference]\ntype = "file"\nfile = "{name}"\n'),
+        )
+
+    np.testing.assert_allclose(from_file("reach7.csv").reference().q, q, atol=1e-12)
+    with pytest.raises(ExoIlcInputError, match=r"expected columns t, q1..q7, got 4 columns"):
+        from_file("reach3.csv").reference()

@@ -7,6 +7,10 @@ The paper's eta (eq. 19) is ``eta1 = 0.1 exp(1 - t)``, ``eta2 = 10 - 0.2 t^3``,
     joint 2: {type = "poly", coefficients = [10.0, 0.0, 0.0, -0.2]}
     joint 3: {type = "sin", amplitude = 0.2, omega = 3.141592653589793}
 
+The paper's eta is defined for its three joints: a scenario of another arm has none unless its
+``[disturbance]`` gives terms per joint, keyed ``joint1 .. jointN`` or by joint name
+(:func:`exo_ilc.config.joints.disturbance_terms`).
+
 Term types: ``const`` (value), ``poly`` (coefficients c0, c1, ... of t^0, t^1, ...), ``exp``
 (``amplitude * exp(rate * (t - shift))``) and ``sin``
 (``amplitude * sin(omega * t + phase)``).

@@ -261,6 +261,21 @@ def _as_list(value, names: tuple[str, ...], key: str, what: str, optional: bool)
     return value
 
 
+def _urdf_patient(key: str, value) -> None:
+    """Refuse what only the anthropometric arm can be changed by (a URDF arm's patient)."""
+    if isinstance(value, list | dict):
+        raise ExoIlcInputError(
+            f"nonlinear.{key}: per-segment factors need the anthropometric arm; with arm.urdf "
+            "set give one number"
+        )
+    neutral = 1.0 if key != "patient_com_shift" else 0.0
+    if key != "patient_mass_factor" and value != neutral:
+        raise ExoIlcInputError(
+            f"nonlinear.{key}: only the anthropometric arm can be changed so; with arm.urdf "
+            f"set it must be {neutral}"
+        )
+
+
 def resolve_joints(
     config: dict, names: tuple[str, ...], segments: tuple[str, ...] | None, source: str
 ) -> dict:
@@ -302,7 +317,9 @@ def resolve_joints(
             out[table][key] = _as_list(out[table][key], names, path, "joint", optional)
         for key in PER_SEGMENT_KEYS:
             value = out["nonlinear"][key]
-            if isinstance(value, list | dict) and segments is not None:  # a number: all
+            if segments is None:
+                _urdf_patient(key, value)
+            elif isinstance(value, list | dict):  # a number: every segment
                 value = _as_list(value, segments, f"nonlinear.{key}", "segment", False)
             out["nonlinear"][key] = value
         params = dict(out["law"]["params"])

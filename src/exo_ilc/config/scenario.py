@@ -4,6 +4,11 @@
 a user's file, and validates every key (unknown keys, wrong types and out-of-range values are
 errors that name the file and the key). :class:`Scenario` builds the objects of a run from it:
 reference, feedback, law, disturbance, plants.
+
+The number of joints and their names come from the arm (``[arm] joints``, 3 or 7, or the
+joints of ``[arm] urdf``): :attr:`Scenario.n_joints`, :attr:`Scenario.joint_names`. How
+per-joint keys are written, and what the paper's three-joint values give other arms:
+:mod:`exo_ilc.config.joints`.
 """
 
 from __future__ import annotations

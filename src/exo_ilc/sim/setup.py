@@ -97,20 +97,7 @@ def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> Scenari
                 f"arm.urdf {str(urdf)!r}: joints {', '.join(nominal.joint_names)}, the scenario "
                 f"was checked for {', '.join(scenario.joint_names)}"
             )
-        for key, value, neutral in (
-            ("patient_length_factor", length, 1.0),
-            ("patient_com_shift", shift, 0.0),
-        ):
-            if np.any(np.asarray(value) != neutral):
-                raise ExoIlcInputError(
-                    f"nonlinear.{key}: only the anthropometric arm can be changed so; with "
-                    f"arm.urdf set it must be {neutral}"
-                )
-        if isinstance(mass, list):
-            raise ExoIlcInputError(
-                "nonlinear.patient_mass_factor: per-segment factors need the anthropometric "
-                "arm; with arm.urdf set give one number"
-            )
+        # (validated with the scenario: one mass factor, no length or mass-centre change)
         patient = nominal.with_scaled_masses(mass) if mass != 1.0 else nominal
     else:
         folder = None if workdir is None else Path(workdir)

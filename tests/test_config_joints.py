@@ -177,3 +177,8 @@ def test_a_reference_file_has_a_column_per_joint_of_the_arm(tmp_path):
     np.testing.assert_allclose(from_file("reach7.csv").reference().q, q, atol=1e-12)
     with pytest.raises(ExoIlcInputError, match=r"expected columns t, q1..q7, got 4 columns"):
         from_file("reach3.csv").reference()
+
+
+def test_an_override_by_joint_name_changes_that_joint():
+    s = load_scenario().overridden({"feedback": {"kv": {"shoulder_flexion": 9.0}}}, "--kv")
+    assert s.config["feedback"]["kv"] == [4.6, 9.0, 6.0]

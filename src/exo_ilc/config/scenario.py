@@ -375,7 +375,7 @@ class Scenario:
         exo_ilc.errors.ExoIlcInputError: --iterations: run.iterations: 0 is outside [1, 100000]
         """
         checked = validate(override, SCHEMA, (), source)
-        return Scenario(merge(self.config, checked), self.source, self.base_dir)
+        return Scenario(self._merged(checked, source), self.source, self.base_dir)
 
     def with_config(self, override: dict, source: str | None = None) -> Scenario:
         """A new scenario with ``override`` (keys already checked) applied.
@@ -394,7 +394,18 @@ class Scenario:
         -------
         Scenario
         """
-        return Scenario(merge(self.config, override), source or self.source, self.base_dir)
+        source = source or self.source
+        return Scenario(self._merged(override, source), source, self.base_dir)
+
+    def _merged(self, override: dict, source: str) -> dict:
+        """The configuration with ``override`` applied (tables by joint name too)."""
+        if "joints" in override.get("arm", {}) or "urdf" in override.get("arm", {}):
+            return merge(self.config, override)  # another arm: the lists are not its joints
+        try:
+            base = tables_over_lists(self.config, override, self.joint_names)
+        except ExoIlcInputError as exc:
+            raise ExoIlcInputError(f"{source}: {exc}") from None
+        return merge(base, override)
 
     # ------------------------------------------------------------------ builders
     def resolve(self, name: str) -> Path:

@@ -182,3 +182,15 @@ def test_a_reference_file_has_a_column_per_joint_of_the_arm(tmp_path):
 def test_an_override_by_joint_name_changes_that_joint():
     s = load_scenario().overridden({"feedback": {"kv": {"shoulder_flexion": 9.0}}}, "--kv")
     assert s.config["feedback"]["kv"] == [4.6, 9.0, 6.0]
+
+
+def test_an_arm_named_on_the_command_line_chooses_the_defaults_for_its_joints(tmp_path):
+    from exo_ilc.config.scenario import load_run_scenario
+
+    (tmp_path / "s.toml").write_text("[arm]\njoints = 7\n" + GAINS7)
+    s = load_run_scenario(tmp_path / "s.toml", arm={"urdf": str(ARM7_URDF)})
+    assert s.n_joints == 7 and s.config["arm"]["urdf"] == str(ARM7_URDF)
+    paper_urdf = str(ARM7_URDF.with_name("exo_arm.urdf"))
+    assert load_scenario(arm={"urdf": paper_urdf}).config["feedback"]["kp"] == [10.0, 25.0, 2.0]
+    with pytest.raises(ExoIlcInputError, match=r"feedback.kp, feedback.kv: the arm has 7"):
+        load_scenario(arm={"joints": 7})

@@ -199,13 +199,17 @@ def _read_toml(path: Path) -> dict:
         raise ExoIlcInputError(f"{path}: not valid TOML: {exc}") from None
 
 
-def load_scenario(path: str | Path | None = None) -> Scenario:
+def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Scenario:
     """The paper's scenario, overridden key by key by the file at ``path`` if given.
 
     Parameters
     ----------
     path : path-like, optional
         A TOML file with any subset of the keys of the shipped ``paper.toml``.
+    arm : dict, optional
+        Keys of ``[arm]`` set on top of the file's (a command line's ``--urdf`` or
+        ``--joints``), before the per-joint defaults are chosen for the arm; a relative
+        ``urdf`` is resolved from the file's folder (give a command line's absolute).
 
     Returns
     -------
@@ -214,25 +218,32 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     Raises
     ------
     ExoIlcInputError
-        Naming the file and the key: unknown keys, wrong types, values out of range.
+        Naming the file and the key: unknown keys, wrong types, values out of range, values
+        that do not fit the arm's joints.
     """
     shipped = resources.files("exo_ilc") / "scenarios" / PAPER_SCENARIO
     with shipped.open("rb") as fh:
         base = tomllib.load(fh)
     base = validate(base, SCHEMA, (), PAPER_SCENARIO)
-    if path is None:
+    if path is None and not arm:
         return Scenario(base)
-    path = Path(path)
-    source, base_dir = str(path), path.parent
-    user = validate(_read_toml(path), SCHEMA, (), source)
-    arm = merge(base["arm"], user.get("arm", {}))
-    if user.get("arm", {}).get("joints") is not None and arm["urdf"]:
+    source = PAPER_SCENARIO if path is None else str(path)
+    base_dir = None if path is None else Path(path).parent
+    user = {} if path is None else validate(_read_toml(Path(path)), SCHEMA, (), source)
+    given = dict(user.get("arm", {}))
+    if arm:
+        given.update(validate({"arm": arm}, SCHEMA, (), source)["arm"])
+        if "urdf" in arm and "joints" not in arm:
+            given.pop("joints", None)  # the URDF named last gives the joints
+        user = {**user, "arm": given}
+    merged_arm = merge(base["arm"], given)
+    if given.get("joints") is not None and merged_arm["urdf"]:
         raise ExoIlcInputError(
             f"{source}: arm.joints: read for the anthropometric arm only; with arm.urdf set "
             "the URDF's joints are used (remove the key)"
         )
     try:
-        names = arm_joint_names(arm, lambda name: _resolve(base_dir, name))
+        names = arm_joint_names(merged_arm, lambda name: _resolve(base_dir, name))
         defaults = tables_over_lists(adapt_defaults(base, len(names)), user, names)
     except ExoIlcInputError as exc:
         raise ExoIlcInputError(f"{source}: {exc}") from None
@@ -266,7 +277,10 @@ def _check_used(user: dict, config: dict, source: str) -> None:
 
 
 def load_run_scenario(
-    path: str | Path | None = None, iterations: int | None = None, engine: str | None = None
+    path: str | Path | None = None,
+    iterations: int | None = None,
+    engine: str | None = None,
+    arm: dict | None = None,
 ) -> Scenario:
     """:func:`load_scenario` with the command-line overrides, every input checked.
 
@@ -278,6 +292,8 @@ def load_run_scenario(
         ``--iterations``: overrides ``run.iterations`` (validated like the TOML key).
     engine : {"compiled", "pinocchio"}, optional
         ``--engine``: overrides ``nonlinear.engine``.
+    arm : dict, optional
+        ``--urdf`` / ``--joints``: keys of ``[arm]`` (see :func:`load_scenario`).
 
     Returns
     -------
@@ -285,7 +301,7 @@ def load_run_scenario(
         With its reference built once, so that a bad reference is refused before anything
         is written.
     """
-    scenario = load_scenario(path)
+    scenario = load_scenario(path, arm)
     if iterations is not None:
         scenario = scenario.overridden({"run": {"iterations": iterations}}, "--iterations")
     if engine is not None:

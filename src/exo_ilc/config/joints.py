@@ -166,11 +166,9 @@ def arm_joint_names(arm: Mapping, resolve: Callable[[str], Path]) -> tuple[str, 
             return _urdf_joint_names(str(path), (stat.st_mtime_ns, stat.st_size))
         except ExoIlcInputError as exc:
             raise ExoIlcInputError(f"arm.urdf: {exc}") from None
-    from exo_ilc.arm import SEVEN_JOINTS, ArmParameters
+    from exo_ilc.arm import arm_from_anthropometry
 
-    if arm.get("joints", PAPER_JOINTS) == 7:
-        return tuple(name for name, _, _ in SEVEN_JOINTS)
-    return ArmParameters.__dataclass_fields__["joint_names"].default
+    return arm_from_anthropometry(joints=arm.get("joints", PAPER_JOINTS)).joint_names
 
 
 def adapt_defaults(config: dict, n: int) -> dict:

@@ -208,8 +208,9 @@ def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Sc
         A TOML file with any subset of the keys of the shipped ``paper.toml``.
     arm : dict, optional
         Keys of ``[arm]`` set on top of the file's (a command line's ``--urdf`` or
-        ``--joints``), before the per-joint defaults are chosen for the arm; a relative
-        ``urdf`` is resolved from the file's folder (give a command line's absolute).
+        ``--joints``, named so in an error when no file is given), before the per-joint
+        defaults are chosen for the arm; a relative ``urdf`` is resolved from the file's
+        folder (give a command line's absolute).
 
     Returns
     -------
@@ -227,7 +228,7 @@ def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Sc
     base = validate(base, SCHEMA, (), PAPER_SCENARIO)
     if path is None and not arm:
         return Scenario(base)
-    source = PAPER_SCENARIO if path is None else str(path)
+    source = " ".join(f"--{key}" for key in arm) if path is None else str(path)
     base_dir = None if path is None else Path(path).parent
     user = {} if path is None else validate(_read_toml(Path(path)), SCHEMA, (), source)
     given = dict(user.get("arm", {}))

@@ -321,11 +321,9 @@ class Session:
     def law(self):
         """The session's learning law (built once per :class:`Session` object).
 
-        Built like every run's (:func:`exo_ilc.sim.setup.scenario_law`: the registry, the
-        scenario's forgetting and anti-windup), then guarded: every update is replaced by the
-        nearest feedforward whose torque along the reference keeps within the effort limits
-        (:class:`~exo_ilc.control.wrappers.TorqueGuard`), so a session never reaches a dead
-        end where each update is refused.
+        Built like every run's (:func:`exo_ilc.sim.setup.scenario_law`), then guarded: an
+        update is replaced by the nearest feedforward whose torque along the reference keeps
+        the effort limits (:class:`~exo_ilc.control.wrappers.TorqueGuard`): no dead ends.
         """
         if self._law is None:
             ref = self.reference

@@ -334,9 +334,12 @@ def run_cohort(
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ExoIlcInputError(f"--iterations must be a positive integer, got {iterations!r}")
     scenario = Scenario(copy.deepcopy(config)) if config is not None else load_scenario()
-    settings = CohortSettings(
-        scenario.config, iterations, seed, population or Population(), base_dir
-    )
+    if scenario.config["arm"]["urdf"]:
+        raise ExoIlcInputError(
+            "arm.urdf: a cohort's patients are anthropometric arms; use [arm] joints instead"
+        )
+    population = population or Population(joints=scenario.n_joints)
+    settings = CohortSettings(scenario.config, iterations, seed, population, base_dir)
     cohort = draw_patients(patients, seed, settings.population)
     out = Path(out)
     manifest = out / "cohort.json"

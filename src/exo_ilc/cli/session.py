@@ -1,0 +1,264 @@
+"""``exo-ilc session new | add | status | watch``: a therapy session with a real exoskeleton.
+
+Bad input prints one line and exits with code 2; a session whose lock another command holds
+for longer than ``--wait`` prints one line and exits with code 75 (``EX_TEMPFAIL``: try
+again); SIGINT / SIGTERM print one line saying what was kept and exit with 130 / 143.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+
+from exo_ilc.cli import common
+from exo_ilc.errors import ExoIlcInputError
+
+__all__ = ["add_parser", "parse_columns", "EXIT_BUSY", "MAX_WAIT", "MAX_INTERVAL"]
+
+#: Exit code of a command that found the session busy (sysexits' EX_TEMPFAIL).
+EXIT_BUSY = common.EXIT_BUSY
+#: Largest ``--wait`` and ``--settle`` (s): a day.
+MAX_WAIT = 86_400.0
+#: Largest ``--interval`` (s) of ``watch``: an hour.
+MAX_INTERVAL = 3_600.0
+
+_COLUMN = re.compile(r"^(-?)([^-+\s,][^\s,]*)$")
+
+_ADD_EXIT = (
+    "Each TRIAL is added in the order given, one line each. Exit codes: 0 every trial "
+    "handled (added, or already in the session; a trial the session rejects still counts); "
+    "2 a trial could not be read or was refused: the trials before it are added, it is not, "
+    "and every trial after it is named on stderr as not processed (add them again once the "
+    "refused one is fixed or left out); 75 the session was busy (nothing added from that "
+    "trial on); 130 / 143 SIGINT / SIGTERM: the trial being added is finished first, the "
+    "rest are named as not processed."
+)
+
+
+def parse_columns(text: str | None) -> list[str] | None:
+    """``--columns``: comma-separated column names, each with at most one leading ``-``.
+
+    Parameters
+    ----------
+    text : str or None
+        The option's value, e.g. ``-arm_add_r,arm_flex_r,elbow_flex_r``.
+
+    Returns
+    -------
+    list of str or None
+        The names as given (a leading ``-`` flips that joint's sign).
+
+    Raises
+    ------
+    ExoIlcInputError
+        An empty name, a name starting with ``--`` or ``+``, or a column given twice.
+
+    Examples
+    --------
+    >>> parse_columns("-a,b,c")
+    ['-a', 'b', 'c']
+    """
+    if text is None:
+        return None
+    out, seen = [], set()
+    for item in text.split(","):
+        m = _COLUMN.match(item.strip())
+        if m is None:
+            raise ExoIlcInputError(
+                f"--columns: {item.strip()!r} is not a column name with at most one leading "
+                "'-' (e.g. --columns=-arm_add_r,arm_flex_r,elbow_flex_r)"
+            )
+        if m.group(2) in seen:
+            raise ExoIlcInputError(f"--columns: column {m.group(2)!r} is given twice")
+        seen.add(m.group(2))
+        out.append(m.group(0))
+    return out
+
+
+def _cmd_new(args) -> int:
+    from exo_ilc.session.session import Session
+
+    s = Session.create(
+        args.dir,
+        args.reference,
+        law=args.law,
+        config=args.config,
+        urdf=args.urdf,
+        body_mass=args.body_mass,
+        height=args.height,
+        sex=args.sex,
+        columns=parse_columns(args.columns),
+        dt=args.dt,
+        wait=args.wait,
+    )
+    ref = s.reference
+    print(
+        f"session {s.root}: law {s.law_name}, reference {ref.t.size} samples "
+        f"(dt = {ref.dt:g} s, T = {ref.duration:g} s), arm {s.meta['arm']['source']}; "
+        f"wrote {s.store.next_path}"
+    )
+    return 0
+
+
+def _not_processed(paths) -> None:
+    for path in paths:
+        print(f"exo-ilc: {path}: not processed", file=sys.stderr, flush=True)
+
+
+def _cmd_add(args) -> int:
+    from exo_ilc.interrupt import deferred_signals, received
+    from exo_ilc.session.session import Session
+    from exo_ilc.session.store import SessionBusy
+
+    trials = list(args.trials)
+    handled = 0
+    try:
+        s = Session.open(args.dir, wait=args.wait)
+        for path in trials:
+            with deferred_signals():  # a signal lets the add finish: the trial is in or not
+                result = s.add(path)
+            handled += 1
+            print(result.message(), flush=True)
+            if received() is not None:
+                raise KeyboardInterrupt
+    except BaseException as exc:
+        refused = isinstance(exc, ExoIlcInputError | OSError) and not isinstance(
+            exc, SessionBusy | BrokenPipeError
+        )  # the error line names the trial refused
+        try:
+            return common.report(exc, f"the {handled} trial(s) handled are in the session")
+        finally:
+            _not_processed(trials[handled + refused :])
+    return 0
+
+
+def _cmd_status(args) -> int:
+    from exo_ilc.session.session import Session
+
+    s = Session.open(args.dir, wait=args.wait)
+    st = s.status()
+    if not args.no_figure:
+        st.save_figure(args.figure)
+    if args.json:
+        print(json.dumps(st.to_json(), indent=1))
+    else:
+        print(st.table())
+    return 0
+
+
+def _cmd_watch(args) -> int:
+    from exo_ilc.session.session import Session
+    from exo_ilc.session.watch import watch
+
+    s = Session.open(args.dir, wait=args.wait)
+    kept = "the files handled are in the session; the others stay in the inbox"
+    with common.signals_seen() as signum:
+        try:
+            handled = watch(
+                s,
+                args.inbox,
+                interval=args.interval,
+                settle=args.settle,
+                log=lambda line: print(line, flush=True),
+                once=args.once,
+            )
+        except BrokenPipeError as exc:  # `watch ... | head`: stopped after the current file
+            return common.report(exc, kept)
+    if signum() is not None:  # the watcher stopped on SIGINT / SIGTERM
+        from exo_ilc.interrupt import Interrupted
+
+        kept = f"the {handled} file(s) handled are in the session; the others stay in the inbox"
+        return common.report(Interrupted(signum()), kept)
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Register ``exo-ilc session new|add|status|watch`` on the top-level subparsers.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``exo-ilc`` parser.
+    """
+    from exo_ilc.session import DEFAULT_LAW
+    from exo_ilc.session.store import LOCK_WAIT
+
+    p = sub.add_parser(
+        "session",
+        help="a therapy session with a real exoskeleton: new, add, status, watch",
+        description=__doc__.split("\n\n", 1)[1].replace("``", ""),
+    )
+    cmds = p.add_subparsers(
+        dest="session_command", required=True, metavar="SUBCOMMAND", parser_class=type(p)
+    )
+    seconds = common.number(0.0, MAX_WAIT)
+
+    def folder(q):
+        q.add_argument("dir", metavar="DIR", help="the session folder")
+        q.add_argument(
+            "--wait",
+            type=seconds,
+            default=LOCK_WAIT,
+            help=f"seconds to wait while another command uses the session, 0 to {MAX_WAIT:g} "
+            f"(default {LOCK_WAIT:g})",
+        )
+
+    q = cmds.add_parser("new", help="create a session and its first next_feedforward.csv")
+    folder(q)
+    q.add_argument("--reference", required=True, help="t,q1,q2,q3 CSV or OpenSim .mot/.sto")
+    q.add_argument("--law", default=None, help=f"see `exo-ilc laws` (default {DEFAULT_LAW})")
+    common.add_config_option(q)
+    q.add_argument("--urdf", default=None, help="the patient's arm (URDF)")
+    q.add_argument("--body-mass", type=common.POSITIVE, default=None, help="kg (anthropometric)")
+    q.add_argument("--height", type=common.POSITIVE, default=None, help="m (anthropometric arm)")
+    q.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva's table")
+    q.add_argument(
+        "--columns",
+        default=None,
+        help="OpenSim columns for q1,q2,q3, each once; one leading '-' flips a sign (write "
+        "--columns=-a,b,c)",
+    )
+    q.add_argument("--dt", type=common.POSITIVE, default=None, help="resample the reference (s)")
+    q.set_defaults(func=_cmd_new)
+
+    q = cmds.add_parser(
+        "add",
+        help="ingest recorded trial(s) and write the next feedforward",
+        description=_ADD_EXIT,
+    )
+    folder(q)
+    q.add_argument("trials", nargs="+", metavar="TRIAL.csv")
+    q.set_defaults(func=_cmd_add)
+
+    q = cmds.add_parser("status", help="one row per trial and a figure of the error per trial")
+    folder(q)
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.add_argument("--figure", default=None, help="PNG path (default DIR/status.png)")
+    q.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    q.set_defaults(func=_cmd_status)
+
+    q = cmds.add_parser(
+        "watch",
+        help="add trial files as they appear in an inbox folder",
+        description="Add trial files as they appear in --inbox, until SIGINT / SIGTERM "
+        "(exit 130 / 143, the trial being added is finished first) or, with --once, until "
+        "what is complete is added (exit 0). Standard output closed by its reader: stops "
+        "after the current file, exit 141.",
+    )
+    folder(q)
+    q.add_argument("--inbox", required=True, help="folder the exoskeleton drops trials into")
+    q.add_argument(
+        "--interval",
+        type=common.number(0.0, MAX_INTERVAL, open_lo=True),
+        default=0.5,
+        help=f"s between looks, > 0 and at most {MAX_INTERVAL:g} (default 0.5)",
+    )
+    q.add_argument(
+        "--settle",
+        type=seconds,
+        default=2.0,
+        help=f"s of unchanged size without NAME.done, 0 to {MAX_WAIT:g} (default 2)",
+    )
+    q.add_argument("--once", action="store_true", help="handle what is complete, then stop")
+    q.set_defaults(func=_cmd_watch)

@@ -23,7 +23,7 @@ from exo_ilc.scenario import load_scenario
 from exo_ilc.sim.cohort import CohortSettings, cohort_tasks, run_cohort
 from exo_ilc.sim.compare import compare
 from exo_ilc.sim.patients import VirtualPatient, draw_patients
-from exo_ilc.sim.runner import TaskStore, run_tasks
+from exo_ilc.sim.runner import Task, TaskStore, run_tasks
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 BIN = Path(sys.executable).parent
@@ -260,3 +260,75 @@ def test_sigterm_stops_a_local_cluster_run_and_resume_does_the_rest(cluster, ref
     assert done.returncode == 0, done.stderr
     assert _computed(done.stdout) == (TOTAL - stored, stored)
     assert (tmp_path / "cohort.csv").read_bytes() == csv
+
+
+@pytest.fixture
+def http_server():
+    """A plain HTTP server on a free 127.0.0.1 port: it accepts connections, speaks no Dask."""
+    import http.server
+    import threading
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_probe_gives_up_on_a_server_that_is_not_dask(http_server):
+    from exo_ilc.errors import ExoIlcInputError
+    from exo_ilc.parallel.runner import probe_scheduler
+
+    start = time.monotonic()
+    with pytest.raises(ExoIlcInputError, match="no Dask scheduler answered within 2 s"):
+        probe_scheduler(http_server, timeout=2.0)
+    assert time.monotonic() - start < 10
+
+
+def test_scheduler_that_is_not_dask_is_one_line_exit_2_within_seconds(http_server, tmp_path):
+    """It hung for minutes, then ran on serial."""
+    start = time.monotonic()
+    proc = subprocess.run(
+        [str(BIN / "exo-ilc"), "compare", "--out", str(tmp_path / "o"), "--iterations", "2"]
+        + ["--laws", "pd_type", "--scenarios", "nominal", "--scheduler", http_server],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=_env(),
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        f"exo-ilc: error: --scheduler {http_server}: no Dask scheduler answered within 5 s"
+    ]
+    assert time.monotonic() - start < 60
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "address, needle",
+    [
+        ("tcp://127.0.0.1:1", "--scheduler tcp://127.0.0.1:1: "),  # a closed port
+        ("tcp://127.0.0.1:99999", "'tcp://127.0.0.1:99999': expected one like"),
+        ("127.0.0.1:8786", "'127.0.0.1:8786': expected one like"),
+        ("tcp://:8786", "'tcp://:8786': expected one like"),
+    ],
+)
+def test_bad_scheduler_addresses_are_one_line_exit_2(capsys, tmp_path, address, needle):
+    from exo_ilc.cli import main
+
+    args = ["cohort", "--patients", "2", "--out", str(tmp_path / "D"), "--scheduler", address]
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "D").exists()
+
+
+def test_run_tasks_refuses_a_scheduler_that_is_not_dask(http_server):
+    from exo_ilc.errors import ExoIlcInputError
+
+    tasks = [Task("a", abs, (-1,))]
+    with pytest.raises(ExoIlcInputError, match="no Dask scheduler answered within 1 s"):
+        run_tasks(tasks, scheduler=http_server, connect_timeout=1.0)

@@ -81,9 +81,13 @@ def run(args) -> int:
             f"{', '.join(map(str, playback.iterations))})"
         )
     if args.serve:
+        from exo_ilc.interrupt import Interrupted
         from exo_ilc.viz.server import serve
 
-        serve(playback.window, host=args.host, port=port)
+        with common.signals_seen() as signum:  # the server stops on SIGINT / SIGTERM
+            serve(playback.window, host=args.host, port=port)
+        if signum() is not None:
+            return common.report(Interrupted(signum()), "the server stopped")
     return 0
 
 
@@ -98,7 +102,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "play",
         help="play a run back in meshcat (a self-contained HTML file or a loopback server)",
-        description="Play the recorded trials of a run folder back in meshcat.",
+        description="Play the recorded trials of a run folder back in meshcat: --html writes "
+        "a self-contained page; --serve runs a viewer until SIGINT / SIGTERM (exit 130 / 143).",
     )
     p.add_argument("run_dir", type=Path, help="folder written by `exo-ilc paper`")
     p.add_argument("--iterations", default=None, help="e.g. 1,10,100 (default: all kept)")

@@ -166,7 +166,7 @@ def number(lo: float = -math.inf, hi: float = math.inf, open_lo: bool = False):
 seed = integer(0, MAX_SEED)
 #: ``--port``: 0 (any free port) to 65535.
 port = integer(0, 65535)
-#: A finite number > 0 (body mass, height, sample time, speed; the library checks the range).
+#: A finite number > 0.
 POSITIVE = number(0.0, open_lo=True)
 
 

@@ -210,8 +210,8 @@ def add_parser(sub) -> None:
     q.add_argument("--law", default=None, help=f"see `exo-ilc laws` (default {DEFAULT_LAW})")
     common.add_config_option(q)
     q.add_argument("--urdf", default=None, help="the patient's arm (URDF)")
-    q.add_argument("--body-mass", type=common.POSITIVE, default=None, help="kg (anthropometric)")
-    q.add_argument("--height", type=common.POSITIVE, default=None, help="m (anthropometric arm)")
+    q.add_argument("--body-mass", type=float, default=None, help="kg (anthropometric arm)")
+    q.add_argument("--height", type=float, default=None, help="m (anthropometric arm)")
     q.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva's table")
     q.add_argument(
         "--columns",
@@ -219,7 +219,7 @@ def add_parser(sub) -> None:
         help="OpenSim columns for q1,q2,q3, each once; one leading '-' flips a sign (write "
         "--columns=-a,b,c)",
     )
-    q.add_argument("--dt", type=common.POSITIVE, default=None, help="resample the reference (s)")
+    q.add_argument("--dt", type=float, default=None, help="resample the reference (s)")
     q.set_defaults(func=_cmd_new)
 
     q = cmds.add_parser(

@@ -7,8 +7,6 @@ Every option of the ``arm`` group is passed by its name to
 
 from __future__ import annotations
 
-from exo_ilc.cli import common
-
 __all__ = ["add_parser", "run"]
 
 
@@ -27,8 +25,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--out", required=True, help="target .urdf file; meshes go beside it")
     arm = p.add_argument_group("the arm (keywords of exo_ilc.arm.arm_from_anthropometry)")
-    arm.add_argument("--body-mass", type=common.POSITIVE, default=50.0, help="kg (default 50)")
-    arm.add_argument("--height", type=common.POSITIVE, default=1.60, help="m (default 1.60)")
+    # the ranges are checked (and named in the error) by arm_from_anthropometry
+    arm.add_argument("--body-mass", type=float, default=50.0, help="kg (default 50)")
+    arm.add_argument("--height", type=float, default=1.60, help="m (default 1.60)")
     arm.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva's table")
     arm.add_argument("--table", choices=("winter", "de_leva"), default="winter")
     p.set_defaults(func=run, arm_keywords=tuple(a.dest for a in arm._group_actions))

@@ -29,10 +29,10 @@ _ADD_EXIT = (
     "Each TRIAL is added in the order given, one line each. Exit codes: 0 every trial "
     "handled (added, or already in the session; a trial the session rejects still counts); "
     "2 a trial could not be read or was refused: the trials before it are added, it is not, "
-    "and every trial after it is named on stderr as not processed (add them again once the "
-    "refused one is fixed or left out); 75 the session was busy (nothing added from that "
-    "trial on); 130 / 143 SIGINT / SIGTERM: the trial being added is finished first, the "
-    "rest are named as not processed."
+    "and (with several trials) every trial after it is named on stderr as not processed "
+    "(add them again once the refused one is fixed or left out); 75 the session was busy "
+    "(nothing added from that trial on); 130 / 143 SIGINT / SIGTERM: the trial being added "
+    "is finished first, the rest are named as not processed."
 )
 
 
@@ -129,7 +129,8 @@ def _cmd_add(args) -> int:
         try:
             return common.report(exc, f"the {handled} trial(s) handled are in the session")
         finally:
-            _not_processed(trials[handled + refused :])
+            if len(trials) > 1:  # one trial: the one line says it all
+                _not_processed(trials[handled + refused :])
     return 0
 
 
@@ -165,10 +166,13 @@ def _cmd_watch(args) -> int:
             )
         except BrokenPipeError as exc:  # `watch ... | head`: stopped after the current file
             return common.report(exc, kept)
+        except KeyboardInterrupt:  # a signal before the watcher's loop took over
+            handled = None
     if signum() is not None:  # the watcher stopped on SIGINT / SIGTERM
         from exo_ilc.interrupt import Interrupted
 
-        kept = f"the {handled} file(s) handled are in the session; the others stay in the inbox"
+        if handled is not None:
+            kept = f"the {handled} file(s) handled are in the session; the others stay in the inbox"
         return common.report(Interrupted(signum()), kept)
     return 0
 

@@ -85,7 +85,10 @@ def run(args) -> int:
         from exo_ilc.viz.server import serve
 
         with common.signals_seen() as signum:  # the server stops on SIGINT / SIGTERM
-            serve(playback.window, host=args.host, port=port)
+            try:
+                serve(playback.window, host=args.host, port=port)
+            except KeyboardInterrupt:  # a signal before the server's own handlers took over
+                pass
         if signum() is not None:
             return common.report(Interrupted(signum()), "the server stopped")
     return 0

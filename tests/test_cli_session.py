@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -39,22 +40,22 @@ def _files(session_root) -> list[str]:
     return [r.file for r in Session.open(session_root).status().trials]
 
 
-def test_add_names_every_trial_it_did_not_process(capsys, work):
+def test_add_of_several_trials_adds_none_when_one_is_refused(capsys, work):
+    """Exit 2 means nothing changed: every trial is checked before any is added."""
     s = work / "S"
+    before = sorted(p.name for p in (s / "records").iterdir())
     proc = run_cli(capsys, "session", "add", s, work / "t0.csv", work / "bad.csv", work / "t1.csv")
-    assert proc.returncode == 2
-    assert "trial 1 (t0.csv)" in proc.stdout
-    err = proc.stderr.strip().splitlines()
-    assert err[0].startswith("exo-ilc: error: ") and "bad.csv" in err[0]
-    assert err[1:] == [f"exo-ilc: {work / 't1.csv'}: not processed"]
-    assert _files(s) == ["t0.csv"]
+    assert proc.stdout == ""
+    assert_one_line(proc, "nothing was added")
+    assert "bad.csv" in proc.stderr
+    assert _files(s) == [] and sorted(p.name for p in (s / "records").iterdir()) == before
 
 
 def test_add_help_documents_its_exit_codes(capsys):
     proc = run_cli(capsys, "session", "add", "--help")
     text = " ".join(proc.stdout.split())
     assert proc.returncode == 0
-    assert "not processed" in text and "75" in text and "130 / 143" in text
+    assert "nothing was added" in text and "75" in text and "130 / 143" in text
 
 
 @pytest.mark.parametrize(
@@ -139,7 +140,7 @@ def test_watch_into_a_closed_pipe_stops_after_the_current_file(work):
     assert 1 <= len(added) < TRIALS and added == [f"t{k}.csv" for k in range(len(added))]
 
 
-def test_sigterm_during_add_finishes_the_trial_and_names_the_rest(work):
+def test_sigterm_during_add_finishes_the_trials_and_says_so(work):
     trials = [str(work / f"t{k}.csv") for k in range(TRIALS)]
     proc = subprocess.Popen(
         [EXO_ILC, "session", "add", str(work / "S"), *trials],
@@ -148,20 +149,22 @@ def test_sigterm_during_add_finishes_the_trial_and_names_the_rest(work):
         text=True,
         env=cli_env(),
     )
+    records = work / "S" / "records"
+    before = len(list(records.iterdir()))
     try:
-        first = proc.stdout.readline()
+        deadline = time.monotonic() + 60
+        while len(list(records.iterdir())) == before:  # the first trial is being committed
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.001)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == 143, err
-    added = _files(work / "S")
     lines = err.strip().splitlines()
-    assert lines[0].startswith("exo-ilc: interrupted (SIGTERM): the ")
-    assert lines[0].endswith(f"the {len(added)} trial(s) handled are in the session")
-    # every trial is either added (one line on stdout) or named as not processed
-    assert len((first + out).splitlines()) == len(added) >= 1
-    assert lines[1:] == [f"exo-ilc: {t}: not processed" for t in trials[len(added) :]]
+    assert len(lines) == 1 and lines[0].startswith("exo-ilc: interrupted (SIGTERM): "), err
+    assert lines[0].endswith(f"the {TRIALS} trial(s) are in the session")
+    assert len(out.splitlines()) == TRIALS and len(_files(work / "S")) == TRIALS
 
 
 def _mot(path, ref: Reference) -> None:

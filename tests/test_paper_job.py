@@ -88,8 +88,16 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, needle):
 def test_cli_urdf_for_a_patient(tmp_path):
     proc = _cli("urdf", "--out", str(tmp_path / "p.urdf"), "--body-mass", "80", "--height", "1.8")
     assert proc.returncode == 0, proc.stderr
-    assert "m2 = 2.240 kg" in proc.stdout
+    assert "upper_arm 2.240 kg" in proc.stdout
     assert (tmp_path / "meshes" / "upper_arm.obj").is_file()
+
+
+def test_cli_urdf_writes_the_seven_joint_arm_as_shipped(tmp_path):
+    proc = _cli("urdf", "--out", str(tmp_path / "arm7.urdf"), "--joints", "7")
+    assert proc.returncode == 0, proc.stderr
+    assert "hand 0.300 kg" in proc.stdout
+    shipped = Path(__file__).resolve().parents[1] / "urdf" / "exo_arm7.urdf"
+    assert (tmp_path / "arm7.urdf").read_bytes() == shipped.read_bytes()
 
 
 def test_option_study_runs_every_combination(tmp_path):

@@ -505,7 +505,7 @@ def test_watch_processes_each_complete_file_once(session, tmp_path):
         reader.join(timeout=60)
         err = proc.stderr.read()
     out = "".join(lines)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 143, err  # stopped by SIGTERM, and says so
     assert [r.file for r in session.status().trials] == ["a.csv", "b.csv"]
     assert out.count("trial 1 (a.csv)") == 1 and out.count("trial 2 (b.csv)") == 1
     assert "b.csv: refused" not in out  # never taken while it was being written

@@ -235,7 +235,7 @@ def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
         with urllib.request.urlopen(url, timeout=10) as resp:
             assert resp.status == 200 and b"meshcat" in resp.read().lower()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        assert proc.wait(timeout=20) == 130
     finally:
         if proc.poll() is None:
             proc.kill()

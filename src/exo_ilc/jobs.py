@@ -156,6 +156,7 @@ def paper_job(
     iterations: int | None = None,
     playback: bool = True,
     engine: str | None = None,
+    arm: dict | None = None,
 ) -> JobOutcome:
     """Run the paper's scenario (or the one in ``config``) and write every output.
 
@@ -173,6 +174,9 @@ def paper_job(
         Also write ``playback.html`` (meshcat, offline) of the kept iterations.
     engine : {"compiled", "pinocchio"}, optional
         Override ``nonlinear.engine``: the compiled (numba) kernels or the Pinocchio loop.
+    arm : dict, optional
+        ``[arm]`` keys set before the scenario's defaults are chosen (``--urdf`` /
+        ``--joints``).
 
     Returns
     -------
@@ -188,7 +192,7 @@ def paper_job(
         nothing is written then.
     """
     started = time.perf_counter()
-    scenario = load_run_scenario(config, iterations, engine)
+    scenario = load_run_scenario(config, iterations, engine, arm)
     out_dir = Path(out_dir)
     folder = open_run_folder(out_dir, "paper")
     result = run_scenario(scenario, out_dir / "urdf", progress=progress)

@@ -21,6 +21,7 @@ import os
 import signal
 import socket
 import sys
+from pathlib import Path
 
 from exo_ilc.errors import ExoIlcInputError
 
@@ -42,6 +43,8 @@ __all__ = [
     "check_runner",
     "add_laws_option",
     "add_config_option",
+    "add_arm_options",
+    "arm_override",
     "add_engine_option",
     "add_progress_option",
     "one_line",
@@ -306,6 +309,42 @@ def add_config_option(p) -> None:
         The command's parser.
     """
     p.add_argument("--config", default=None, help="TOML overriding the paper's scenario")
+
+
+def add_arm_options(p) -> None:
+    """``--urdf FILE`` / ``--joints {3,7}``: the exoskeleton's arm instead of the scenario's.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
+    arm = p.add_mutually_exclusive_group()
+    arm.add_argument(
+        "--urdf", default=None, help="any serial-chain URDF as the arm (its joints, its names)"
+    )
+    arm.add_argument(
+        "--joints",
+        type=int,
+        choices=(3, 7),
+        default=None,
+        help="the anthropometric arm with 3 (the paper's) or 7 joints",
+    )
+
+
+def arm_override(args) -> dict | None:
+    """The ``[arm]`` keys ``--urdf`` / ``--joints`` stand for, or None.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments of a command with :func:`add_arm_options`.
+    """
+    if getattr(args, "urdf", None):
+        return {"urdf": str(Path(args.urdf).resolve())}
+    if getattr(args, "joints", None):
+        return {"joints": int(args.joints)}
+    return None
 
 
 def add_engine_option(p) -> None:

@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
         "compare_iterations.csv, assistance.csv and one figure per scenario.",
     )
     common.add_engine_option(p)
+    common.add_arm_options(p)
     p.add_argument("--out", required=True, help="output folder (compare.csv, figures)")
     common.add_laws_option(p, "all")
     p.add_argument("--scenarios", default=None, help="comma-separated, each once (default: all)")
@@ -62,7 +63,9 @@ def run(args) -> int:
 
     laws = common.names(args.laws, LAWS, "--laws")
     scenarios = common.names(args.scenarios, SCENARIOS, "--scenarios")
-    scenario = load_run_scenario(args.config, args.iterations, args.engine)
+    scenario = load_run_scenario(
+        args.config, args.iterations, args.engine, common.arm_override(args)
+    )
     common.check_runner(args)
     out = Path(args.out)
     folder = open_run_folder(out, "compare")

@@ -11,7 +11,7 @@ __all__ = ["add_parser", "add_scenario_run_options", "run"]
 
 
 def add_scenario_run_options(p, out_help: str) -> None:
-    """``--out``, ``--config``, ``--iterations``, ``--no-progress``, ``--engine``.
+    """``--out``, ``--config``, ``--iterations``, ``--no-progress``, ``--engine``, the arm.
 
     Parameters
     ----------
@@ -27,6 +27,7 @@ def add_scenario_run_options(p, out_help: str) -> None:
     )
     common.add_progress_option(p)
     common.add_engine_option(p)
+    common.add_arm_options(p)
 
 
 def add_parser(sub) -> None:
@@ -63,6 +64,7 @@ def run(args) -> int:
         progress=not args.no_progress,
         iterations=args.iterations,
         engine=args.engine,
+        arm=common.arm_override(args),
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"wrote {len(outcome.files)} files to {args.out}")

@@ -26,13 +26,12 @@ MAX_INTERVAL = 3_600.0
 _COLUMN = re.compile(r"^(-?)([^-+\s,][^\s,]*)$")
 
 _ADD_EXIT = (
-    "Each TRIAL is added in the order given, one line each. Exit codes: 0 every trial "
-    "handled (added, or already in the session; a trial the session rejects still counts); "
-    "2 a trial could not be read or was refused: the trials before it are added, it is not, "
-    "and (with several trials) every trial after it is named on stderr as not processed "
-    "(add them again once the refused one is fixed or left out); 75 the session was busy "
-    "(nothing added from that trial on); 130 / 143 SIGINT / SIGTERM: the trial being added "
-    "is finished first, the rest are named as not processed."
+    "The TRIALs are checked first, then added in the order given, one line each. Exit codes: "
+    "0 every trial handled (added, or already in the session; a trial the session rejects "
+    "still counts); 2 a trial could not be read or was refused: nothing was added, not even "
+    "the trials before it (add them again once the refused one is fixed or left out); 75 the "
+    "session was busy (nothing added); 130 / 143 SIGINT / SIGTERM: the trials being added "
+    "are finished first, then the command stops and says so."
 )
 
 
@@ -101,36 +100,20 @@ def _cmd_new(args) -> int:
     return 0
 
 
-def _not_processed(paths) -> None:
-    for path in paths:
-        print(f"exo-ilc: {path}: not processed", file=sys.stderr, flush=True)
-
-
 def _cmd_add(args) -> int:
     from exo_ilc.interrupt import deferred_signals, received
     from exo_ilc.session.session import Session
-    from exo_ilc.session.store import SessionBusy
 
-    trials = list(args.trials)
-    handled = 0
-    try:
-        s = Session.open(args.dir, wait=args.wait)
-        for path in trials:
-            with deferred_signals():  # a signal lets the add finish: the trial is in or not
-                result = s.add(path)
-            handled += 1
-            print(result.message(), flush=True)
-            if received() is not None:
-                raise KeyboardInterrupt
-    except BaseException as exc:
-        refused = isinstance(exc, ExoIlcInputError | OSError) and not isinstance(
-            exc, SessionBusy | BrokenPipeError
-        )  # the error line names the trial refused
-        try:
-            return common.report(exc, f"the {handled} trial(s) handled are in the session")
-        finally:
-            if len(trials) > 1:  # one trial: the one line says it all
-                _not_processed(trials[handled + refused :])
+    s = Session.open(args.dir, wait=args.wait)
+    with deferred_signals():  # a signal lets the add finish: the trials are in or not
+        results = s.add_many(args.trials)
+    for result in results:
+        print(result.message(), flush=True)
+    signum = received()
+    if signum is not None:
+        from exo_ilc.interrupt import Interrupted
+
+        return common.report(Interrupted(signum), f"the {len(results)} trial(s) are in the session")
     return 0
 
 
@@ -139,8 +122,8 @@ def _cmd_status(args) -> int:
 
     s = Session.open(args.dir, wait=args.wait)
     st = s.status()
-    if not args.no_figure:
-        st.save_figure(args.figure)
+    if not args.no_figure and st.save_figure(args.figure) is None:
+        print("exo-ilc: the session folder is read-only: no status.png written", file=sys.stderr)
     if args.json:
         print(json.dumps(st.to_json(), indent=1))
     else:
@@ -150,8 +133,9 @@ def _cmd_status(args) -> int:
 
 def _cmd_watch(args) -> int:
     from exo_ilc.session.session import Session
-    from exo_ilc.session.watch import watch
+    from exo_ilc.session.watch import check_watch_arguments, watch
 
+    check_watch_arguments(args.interval, args.settle)
     s = Session.open(args.dir, wait=args.wait)
     kept = "the files handled are in the session; the others stay in the inbox"
     with common.signals_seen() as signum:
@@ -238,7 +222,11 @@ def add_parser(sub) -> None:
     q = cmds.add_parser("status", help="one row per trial and a figure of the error per trial")
     folder(q)
     q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.add_argument("--figure", default=None, help="PNG path (default DIR/status.png)")
+    q.add_argument(
+        "--figure",
+        default=None,
+        help="the figure's file: .png, .pdf or .svg, by its extension (default DIR/status.png)",
+    )
     q.add_argument("--no-figure", action="store_true", help="do not write the figure")
     q.set_defaults(func=_cmd_status)
 

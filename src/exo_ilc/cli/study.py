@@ -42,7 +42,9 @@ def run(args) -> int:
     from exo_ilc.scenario import load_run_scenario
     from exo_ilc.sim.study import ambiguity_study, study_csv, study_markdown
 
-    scenario = load_run_scenario(args.config, args.iterations, args.engine)
+    scenario = load_run_scenario(
+        args.config, args.iterations, args.engine, common.arm_override(args)
+    )
     common.check_runner(args)
     out = Path(args.out)
     folder = open_run_folder(out, "study")

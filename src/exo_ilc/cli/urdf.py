@@ -30,6 +30,14 @@ def add_parser(sub) -> None:
     arm.add_argument("--height", type=float, default=1.60, help="m (default 1.60)")
     arm.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva's table")
     arm.add_argument("--table", choices=("winter", "de_leva"), default="winter")
+    arm.add_argument(
+        "--joints",
+        type=int,
+        choices=(3, 7),
+        default=3,
+        help="3: the paper's arm (default); 7: shoulder abduction, flexion and rotation, "
+        "elbow, pronation, wrist flexion and deviation, the hand its own segment",
+    )
     p.set_defaults(func=run, arm_keywords=tuple(a.dest for a in arm._group_actions))
 
 
@@ -46,8 +54,6 @@ def run(args) -> int:
 
     params = arm_from_anthropometry(**{k: getattr(args, k) for k in args.arm_keywords})
     path = write_arm_urdf(params, args.out)
-    print(
-        f"wrote {path} ({params.source}; m2 = {params.masses[1]:.3f} kg, "
-        f"m3 = {params.masses[2]:.3f} kg)"
-    )
+    masses = ", ".join(f"{seg.name} {seg.mass:.3f} kg" for seg in params.segments)
+    print(f"wrote {path} ({params.source}; {masses})")
     return 0

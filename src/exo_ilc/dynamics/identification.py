@@ -68,6 +68,7 @@ from exo_ilc.dynamics.inertia import (
     inertia_from_log_cholesky,
     log_cholesky_from_inertia,
 )
+from exo_ilc.dynamics.joint_models import JointModel, joint_columns
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along
 from exo_ilc.dynamics.trial_data import check_finite, zero_phase_derivatives
 from exo_ilc.errors import ExoIlcInputError
@@ -90,6 +91,7 @@ class _Trial:
     qd: np.ndarray
     qdd: np.ndarray
     tau: np.ndarray
+    F: np.ndarray | None = None  # joint-model columns at the fitted samples
 
 
 @dataclass
@@ -134,6 +136,12 @@ class PatientIdentifier:
         Also identify a length factor of every non-zero joint placement (the segment a
         joint hangs from: on the paper's arm the upper arm, which places the elbow), as
         ``log`` of the factor; its derivative is a central difference.
+    joint_model : JointModel, optional
+        Joint torques beside inertia (friction, passive moments, a smooth residual:
+        :mod:`exo_ilc.dynamics.joint_models`), fitted in the same least squares as the
+        torque ``F(q, qd) phi`` their columns describe (the model's acceleration is
+        ``FD(q, qd, tau - F phi)``); the residual's parameters with the ridge weight
+        ``joint_model.ridge``. None (default): inertia only.
     """
 
     nominal: ArmModel
@@ -149,6 +157,7 @@ class PatientIdentifier:
     max_evaluations: int = 40
     start_weight: float = 1e-6
     lengths: bool = True
+    joint_model: JointModel | None = None
     _trials: list = field(default_factory=list, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
 
@@ -204,10 +213,50 @@ class PatientIdentifier:
         self.parameter_names = tuple(
             f"{b}.{name}" for b in self.body_names for name in PARAMETER_NAMES
         ) + tuple(f"{j}.log_length" for j in self.length_joints)
+        # Joint-model parameters (N m per unit column) after the inertial and length ones.
+        jm, n = self.joint_model, m.nv
+        self.joint_names = jm.names(n, [m.names[j] for j in range(1, m.njoints)]) if jm else ()
+        nj = len(self.joint_names)
+        self._nphi = nj
+        self._phi = np.zeros(nj)
+        self._part = jm.part_of(n) if jm else np.zeros(0, int)
+        self._prior_theta = np.concatenate([self._prior_theta, np.zeros(nj)])
+        self._prior_pi = np.concatenate([self._prior_pi, np.zeros(nj)])
+        self._scale = np.concatenate([self._scale, np.ones(nj)])
+        self._ridge = np.zeros(self._prior_pi.size)
+        if jm and "residual" in jm.parts:
+            self._ridge[self._pin + nk :][self._part == jm.parts.index("residual")] = jm.ridge
+        self.parameter_names = self.parameter_names + self.joint_names
+        self.excluded = 0
+
+    def _explained(self, theta, w, acc_scale, relative, prior_relative) -> dict:
+        """Share of what the prior leaves (mean square) that each part removes, measured.
+
+        ``"inertia"``: the fit with every joint-model parameter at zero, against the prior;
+        each joint-model part: the fit with that part's parameters at zero, against the
+        full fit. Empty when nothing was fitted.
+        """
+        if not (acc_scale > 0 and prior_relative > 0):
+            return {}
+        base = prior_relative**2
+
+        def relative_without(mask):
+            th = theta.copy()
+            th[self._theta_size - self._nphi :][mask] = 0.0
+            r, _ = self._residuals(th, False)
+            return float(np.sqrt(np.mean(self._scaled_rows(r, w) ** 2))) / acc_scale
+
+        nphi = self._nphi
+        out = {"inertia": (base - relative_without(np.ones(nphi, bool)) ** 2) / base}
+        for i, part in enumerate(self.joint_model.parts if nphi else ()):
+            out[part] = (relative_without(self._part == i) ** 2 - relative**2) / base
+        out["unexplained"] = relative**2 / base
+        self._set_theta(theta)
+        return out
 
     # ------------------------------------------------------------------ data
-    def add_trial(self, t, q, tau, qd=None, qdd=None) -> None:
-        """Add one trial's samples.
+    def add_trial(self, t, q, tau, qd=None, qdd=None, accepted: bool = True) -> bool:
+        """Add one trial's samples (a trial not accepted never enters the fit).
 
         Parameters
         ----------
@@ -221,6 +270,14 @@ class PatientIdentifier:
             Velocities and accelerations; when omitted (or when only qdd is), they come from a
             zero-phase Savitzky-Golay filter of q (:func:`zero_phase_derivatives`) and q is
             replaced by its smoothed version.
+        accepted : bool
+            False for a trial marked rejected or excluded (by the therapist, the session or
+            a check): it is counted in ``excluded`` and never enters the identification.
+
+        Returns
+        -------
+        bool
+            Whether the trial was added.
 
         Raises
         ------
@@ -228,6 +285,9 @@ class PatientIdentifier:
             On shapes that do not match, NaN/Inf (naming sample and column), or a time grid
             different from the earlier trials'.
         """
+        if not accepted:
+            self.excluded += 1
+            return False
         n = self._model.nv
         t = np.asarray(t, float)
         if t.ndim != 1 or t.size < 3:
@@ -253,7 +313,11 @@ class PatientIdentifier:
             q, qd_f, qdd_f = zero_phase_derivatives(t, q, self.smoothing)
             qd = qd_f if qd is None else qd
             qdd = qdd_f
-        self._trials.append(_Trial(t, q, qd, qdd, tau))
+        F = None
+        if self._nphi:
+            idx = np.arange(0, t.size, self.stride)
+            F = joint_columns(self.joint_model, q[idx], qd[idx])
+        self._trials.append(_Trial(t, q, qd, qdd, tau, F))
         if len(self._trials) > self.window:
             # Drop the most redundant trial: the older of the two closest trajectories (RMS
             # of q). Trials that move alike carry no information about the model once the
@@ -266,6 +330,7 @@ class PatientIdentifier:
                     if d < best:
                         best, drop = d, a
             del self._trials[drop]
+        return True
 
     @property
     def trials(self) -> int:
@@ -278,6 +343,7 @@ class PatientIdentifier:
             self._model.inertias[i] = inertia_from_log_cholesky(theta[10 * b : 10 * b + 10])
         for c, (j, trans) in enumerate(self._placements.items()):
             self._model.jointPlacements[j].translation = trans * np.exp(theta[self._pin + c])
+        self._phi = np.array(theta[self._pin + len(self._placements) :], float)
 
     def _pi_and_jac(self, theta):
         """Physical parameters (dynamic parameters, log length factors) and d/d theta."""
@@ -286,7 +352,7 @@ class PatientIdentifier:
             lc = pin.LogCholeskyParameters(theta[10 * b : 10 * b + 10])
             pis.append(lc.toDynamicParameters())
             jacs.append(lc.calculateJacobian())
-        nk = len(self._placements)
+        nk = len(self._placements) + self._nphi
         pis.append(theta[self._pin :])
         jacs.append(np.eye(nk))
         return np.concatenate(pis), scipy.linalg.block_diag(*jacs)
@@ -301,15 +367,18 @@ class PatientIdentifier:
         r = np.empty((K, S, n))
         G = np.empty((K, S, n, p)) if with_jacobian else None
         aba, minv, reg = pin.aba, pin.computeMinverse, pin.computeJointTorqueRegressor
-        cols = self._cols
+        cols, nphi, phi = self._cols, self._nphi, self._phi
         for k, tr in enumerate(self._trials):
+            tau = tr.tau[idx] - (tr.F @ phi if nphi else 0.0)
             for s, i in enumerate(idx):
                 q, v = tr.q[i], tr.qd[i]
-                a = aba(model, data, q, v, tr.tau[i])
+                a = aba(model, data, q, v, tau[s])
                 r[k, s] = tr.qdd[i] - a
                 if with_jacobian:
                     Mi = minv(model, data, q)
                     G[k, s, :, : self._pin] = Mi @ reg(model, data, q, v, a)[:, cols]
+                    if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F
+                        G[k, s, :, p - nphi :] = Mi @ tr.F[s]
         if with_jacobian and self._placements:
             step = 1e-6
             for c in range(len(self._placements)):
@@ -330,7 +399,24 @@ class PatientIdentifier:
 
     @property
     def _theta_size(self) -> int:
-        return self._pin + len(self._placements)
+        return self._pin + len(self._placements) + self._nphi
+
+    def joint_torque(self, q, qd) -> np.ndarray:
+        """The identified joint-model torque ``F(q, qd) phi`` (N m) at samples (S, n).
+
+        Parameters
+        ----------
+        q, qd : (S, n) arrays
+
+        Returns
+        -------
+        (S, n) array
+            Zeros without a joint model.
+        """
+        q = np.atleast_2d(np.asarray(q, float))
+        if not self._nphi:
+            return np.zeros_like(q)
+        return joint_columns(self.joint_model, q, qd) @ self._phi
 
     def _weights(self) -> np.ndarray:
         K = len(self._trials)
@@ -425,7 +511,7 @@ class PatientIdentifier:
             rank = int(np.sum(sv > self.rank_tolerance * sv[0])) if sv[0] > 0 else 0
             return Gs, sv, vt, rank
 
-        weak = rows(np.sqrt(self.prior_weight) * np.eye(p), self._prior_pi)
+        weak = rows(np.diag(np.sqrt(np.maximum(self.prior_weight, self._ridge))), self._prior_pi)
         estimable = np.zeros(p, bool)
         rank = 0
         unidentified = None
@@ -504,9 +590,11 @@ class PatientIdentifier:
         se[~estimable] = np.inf
         if acc_scale > 0 and unidentified is not None:
             messages.extend(unidentified.messages())
+        explained = self._explained(theta, w, acc_scale, relative, prior_relative)
         last = self._trials[-1]
-        eta = last.qdd - forward_dynamics_along(self._model, last.q, last.qd, last.tau, self._data)
-        nb, ni = len(self.body_ids), self._pin
+        tau = last.tau - self.joint_torque(last.q, last.qd)
+        eta = last.qdd - forward_dynamics_along(self._model, last.q, last.qd, tau, self._data)
+        nb, ni, nk = len(self.body_ids), self._pin, len(self._placements)
         return Identification(
             model=pin.Model(self._model),
             body_names=self.body_names,
@@ -515,9 +603,14 @@ class PatientIdentifier:
             standard_errors=se[:ni].reshape(nb, 10),
             estimable=estimable[:ni].reshape(nb, 10),
             length_joints=self.length_joints,
-            length_factors=np.exp(pi[ni:]),
-            length_standard_errors=np.exp(pi[ni:]) * se[ni:],
-            length_estimable=estimable[ni:],
+            length_factors=np.exp(pi[ni : ni + nk]),
+            length_standard_errors=np.exp(pi[ni : ni + nk]) * se[ni : ni + nk],
+            length_estimable=estimable[ni : ni + nk],
+            joint_parameter_names=self.joint_names,
+            joint_parameters=pi[ni + nk :].copy(),
+            joint_standard_errors=se[ni + nk :].copy(),
+            explained=explained,
+            excluded=self.excluded,
             rank=rank,
             residual_rms=residual_rms,
             relative_residual=relative,

@@ -62,6 +62,18 @@ class Identification:
     prior_relative_residual : float
         ``relative_residual`` of the prior (nominal) model on the same rows: how much of the
         differences between trials the identified arm explains beyond it (0 for one trial).
+    joint_parameter_names : tuple of str
+        The joint-model parameters (``part:joint.term``,
+        :mod:`exo_ilc.dynamics.joint_models`), empty without a joint model.
+    joint_parameters, joint_standard_errors : (nj,) arrays
+        Their estimates (N m per unit column) and standard errors.
+    explained : dict
+        Share of the prior's mean-square residual each part removes, measured on the fitted
+        rows: ``"inertia"`` (the fit with the joint model off, against the prior), every
+        joint-model part (the fit without that part, against the full fit) and
+        ``"unexplained"`` (what the full fit leaves). Empty when nothing was fitted.
+    excluded : int
+        Trials offered to the identification but not accepted (never fitted).
     """
 
     model: pin.Model
@@ -81,6 +93,11 @@ class Identification:
     length_standard_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
     length_estimable: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     prior_relative_residual: float = float("nan")
+    joint_parameter_names: tuple[str, ...] = ()
+    joint_parameters: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint_standard_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    explained: dict = field(default_factory=dict)
+    excluded: int = 0
 
     @property
     def not_estimable(self) -> tuple[str, ...]:

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import reference_torque_map
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
-from exo_ilc.sim.plants import NonlinearPlant, Plant
+from exo_ilc.sim.plants import Plant
 from exo_ilc.sim.torque_map import FatigueSchedule, torque_providers
 
 __all__ = ["law_providers"]
@@ -38,8 +39,9 @@ def law_providers(
     Parameters
     ----------
     plant : Plant
-        The run's plant; the providers exist on the nonlinear arm only (its ``nominal``
-        model is the controller's).
+        The run's plant; the providers exist on every plant with a ``nominal``
+        :class:`~exo_ilc.dynamics.rigid_body.ArmModel` (the controller's computed-torque
+        model: the nonlinear arm, the musculoskeletal arm), not on the linearized loop.
     reference : Reference
     arms : ScenarioArms, optional
         The run's arms (default: the plant's nominal model is the controller's).
@@ -49,11 +51,11 @@ def law_providers(
     Returns
     -------
     dict
-        Empty on the linearized plant.
+        Empty on a plant without a nominal arm (the linearized plant).
     """
-    if not isinstance(plant, NonlinearPlant):
+    nominal = getattr(plant, "nominal", None)
+    if not isinstance(nominal, ArmModel):
         return {}
-    nominal = plant.nominal
 
     def patient_model(feedback, adaptive: bool = False) -> PatientModel:
         return PatientModel(nominal, reference, feedback, PatientModelOptions(adaptive=adaptive))

@@ -67,12 +67,21 @@ class LearnedModel(ABC):
         Model for the plant's computed-torque loop from the next trial on (None: unchanged).
     info : dict
         Diagnostics for the run records (per-joint arrays).
+    single_step : bool
+        The model is a corrected linear model whose rollouts do not include the correction
+        (a secant-corrected lifted model, joint torques outside the rigid arm): the law
+        takes one step per trial on ``lifted``, no inner iterations and no inverse start.
+    step_scale : float
+        Factor on that step (a trust region set by the provider from how well the last
+        step was predicted).
     """
 
     lifted: LiftedModel
     error: np.ndarray
     controller: object | None = None
     info: dict
+    single_step: bool = False
+    step_scale: float = 1.0
 
     @abstractmethod
     def predict(self, u_ff: np.ndarray) -> LearnedModel:
@@ -327,6 +336,10 @@ class NewtonILC(LearningLaw):
         if self.constrained:
             return self._constrained_update(trial)
         model = self.model_for(trial)
+        if model.single_step:
+            step = model.lifted.norm_optimal_step(model.error, self.q, self.r)
+            u = trial.u_ff + model.step_scale * step
+            return LearningUpdate(u, dict(model.info), controller=model.controller)
         current = model
         u = trial.u_ff.copy()
         predicted = []

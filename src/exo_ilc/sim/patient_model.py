@@ -13,7 +13,13 @@
    torque (eq. 9) + PD + ZOH + RK4 -- along the trial
    (:func:`~exo_ilc.dynamics.linearize.closed_loop_jacobians`), an LTV lifted model
    (:class:`~exo_ilc.control.ltv.LTVLifted`);
-4. with ``adaptive=True``, hands the identified arm to the plant as its new computed-torque
+4. optionally (:class:`PatientModelOptions` ``joint_model``, ``secant_pairs``,
+   ``trust_region``; off by default, so a rigid patient learns as before) identifies joint
+   friction, passive moments and a smooth residual beside inertia and adds their state
+   derivatives to the LTV model, corrects the lifted model by the recorded trial pairs
+   (:class:`~exo_ilc.control.secant.SecantLifted`) and scales the step by how well the
+   last one was predicted; the law then takes one step per trial on that model;
+5. with ``adaptive=True``, hands the identified arm to the plant as its new computed-torque
    model for the next trial (adaptive computed torque) and predicts the next trial under it.
 
 It is the ``model_for`` of :class:`~exo_ilc.control.newton.NewtonILC` and, through
@@ -31,7 +37,9 @@ from scipy.signal import savgol_filter
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.ltv import LTVLifted
 from exo_ilc.control.newton import LearnedModel
+from exo_ilc.control.secant import SecantLifted, secant_pairs
 from exo_ilc.dynamics.identification import Identification, PatientIdentifier
+from exo_ilc.dynamics.joint_models import JointModel, joint_columns
 from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
@@ -89,6 +97,20 @@ class PatientModelOptions:
         above ``growth_floor`` rad: the arm that explained the earlier trials did not
         predict this one, so something outside it (a torque that changes between trials)
         was fitted as the arm.
+    joint_model : JointModel, optional
+        Also identify joint friction, passive moments and a smooth residual
+        (:mod:`exo_ilc.dynamics.joint_models`); their state derivatives enter the LTV
+        model (to first order in dt). None (default): inertia only.
+    secant_pairs : int
+        Correct the lifted model by the last this many (input change, error change) pairs
+        of consecutive trials (:class:`~exo_ilc.control.secant.SecantLifted`); 0: off.
+    trust_region : bool
+        Scale the law's step by how well the last step was predicted: the ratio of the
+        observed to the predicted decrease of the squared error norm below 0.25 halves the
+        scale (down to 1/16), above 0.75 doubles it (up to 1).
+
+    With any of the last three on, the law takes one step per trial on the corrected model
+    (its rollouts know neither the joint model nor the correction).
     """
 
     adaptive: bool = False
@@ -102,6 +124,14 @@ class PatientModelOptions:
     strict_residual: float = 0.2
     growth: float = 2.0
     growth_floor: float = 1e-2
+    joint_model: JointModel | None = None
+    secant_pairs: int = 0
+    trust_region: bool = False
+
+    @property
+    def corrected(self) -> bool:
+        """Whether the lifted model is corrected beyond the rigid arm (one step per trial)."""
+        return self.joint_model is not None or self.secant_pairs > 0 or self.trust_region
 
 
 def _smooth(q: np.ndarray, window: int) -> np.ndarray:
@@ -147,8 +177,28 @@ class _Learned(LearnedModel):
                 self._eta,
             )
             n = q.shape[1]
+            self._joint_model_jacobians(A, q, qd)
             self._lifted = LTVLifted(A, B, np.hstack([np.eye(n), np.zeros((n, n))]))
+            self._lifted = self._owner.correct(self._lifted)
         return self._lifted
+
+    def _joint_model_jacobians(self, A, q, qd) -> None:
+        """Add the identified joint torques' state derivatives to A (first order in dt)."""
+        o = self._owner
+        ident, jm = o.accepted, o.options.joint_model
+        if jm is None or ident is None or not ident.joint_parameters.size:
+            return
+        n, dt, phi = q.shape[1], o.reference.dt, ident.joint_parameters
+        _, dFq, dFv = joint_columns(jm, q, qd, derivatives=True)
+        dtq = np.einsum("snpj,p->snj", dFq, phi)
+        dtv = np.einsum("snpj,p->snj", dFv, phi)
+        m = self._patient.model
+        d = m.createData()
+        for k in range(A.shape[0]):
+            Mi = pin.computeMinverse(m, d, q[k])
+            Mi = np.triu(Mi) + np.triu(Mi, 1).T
+            A[k][n:, :n] -= dt * Mi @ dtq[k]
+            A[k][n:, n:] -= dt * Mi @ dtv[k]
 
     def trajectory(self):
         """``(q, qd, u)`` along which this model is linearized (None before :meth:`at`)."""
@@ -160,6 +210,7 @@ class _Learned(LearnedModel):
         out.error = error
         out.controller = self.controller
         out.info = self.info
+        out.single_step, out.step_scale = self.single_step, self.step_scale
         return out
 
     def predict(self, u_ff: np.ndarray) -> _Learned:
@@ -219,7 +270,12 @@ class PatientModel:
             prior_weight=o.prior_weight,
             window=o.window,
             stride=o.stride,
+            joint_model=o.joint_model,
         )
+        self.inputs: list[np.ndarray] = []  # feedforward and error of every trial seen
+        self.errors: list[np.ndarray] = []
+        self.step_scale = 1.0
+        self._predicted: tuple | None = None  # (lifted, u_ff, error) of the last step
         self.controller = self.nominal  # the plant's computed-torque model right now
         self.bound = StateBound()  # of the model's rollouts
         self.accepted: Identification | None = None
@@ -342,8 +398,17 @@ class PatientModel:
             "identification_relative_residual": np.full(trial.n, ident.relative_residual),
             "identification_used": np.full(trial.n, float(self.accepted is ident)),
         }
+        error = trial.q_ref - q
+        self._update_trust(trial.u_ff, error)
+        self.inputs, self.errors = (
+            self.inputs[-8:] + [trial.u_ff.copy()],
+            self.errors[-8:] + [error],
+        )
+        info["step_scale"] = np.full(trial.n, self.step_scale)
         base = _Learned(self, patient, self.controller, eta, x0)
         base.info = info
+        base.single_step = o.corrected
+        base.step_scale = self.step_scale
         if self.options.adaptive:
             # The next trial runs under the identified model: predict it there.
             base = _Learned(self, patient, patient, eta, x0)
@@ -351,7 +416,43 @@ class PatientModel:
             base.controller = patient
             self.controller = patient
             return base.predict(trial.u_ff)
-        return base.at(q, trial.qd, trial.u, trial.q_ref - q)
+        return base.at(q, trial.qd, trial.u, error)
+
+    def correct(self, lifted: LTVLifted):
+        """The lifted model corrected by the recorded trial pairs (``secant_pairs``).
+
+        Parameters
+        ----------
+        lifted : LTVLifted
+            The model's LTV lifted model along the last trial.
+
+        Returns
+        -------
+        LiftedModel
+            ``lifted`` itself when the correction is off or no pair is recorded yet.
+        """
+        k = self.options.secant_pairs
+        U, D = secant_pairs(self.inputs, self.errors, k) if k else ([], [])
+        out = SecantLifted(lifted, U, D) if U else lifted
+        self._predicted = (out, self.inputs[-1], self.errors[-1]) if self.inputs else None
+        return out
+
+    def _update_trust(self, u_ff: np.ndarray, error: np.ndarray) -> None:
+        """Scale the next step by the observed / predicted decrease of the last one."""
+        if not (self.options.trust_region and self._predicted is not None):
+            return
+        lifted, u_prev, e_prev = self._predicted
+        du = u_ff - u_prev
+        if not np.any(du):
+            return
+        before = float(np.sum(e_prev**2))
+        predicted = before - float(np.sum((e_prev - lifted.P(du)) ** 2))
+        observed = before - float(np.sum(error**2))
+        ratio = observed / predicted if predicted > 0 else -1.0
+        if ratio < 0.25:
+            self.step_scale = max(self.step_scale / 2, 1 / 16)
+        elif ratio > 0.75:
+            self.step_scale = min(self.step_scale * 2, 1.0)
 
     def lifted_for(self, trial: TrialData) -> LTVLifted:
         """Only the LTV lifted model of the patient identified up to ``trial``.

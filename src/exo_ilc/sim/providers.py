@@ -19,6 +19,7 @@ place a run (the paper job, ``compare``, cohorts) builds them:
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 from exo_ilc.dynamics.rigid_body import ArmModel
@@ -32,7 +33,11 @@ __all__ = ["law_providers"]
 
 
 def law_providers(
-    plant: Plant, reference: Reference, arms=None, fatigue: FatigueSchedule | None = None
+    plant: Plant,
+    reference: Reference,
+    arms=None,
+    fatigue: FatigueSchedule | None = None,
+    patient_options: PatientModelOptions | None = None,
 ) -> dict:
     """Every provider of the registry's laws for one run on ``plant``.
 
@@ -47,6 +52,9 @@ def law_providers(
         The run's arms (default: the plant's nominal model is the controller's).
     fatigue : FatigueSchedule, optional
         Effort limits falling from trial to trial (``learning_options``'s ``before_trial``).
+    patient_options : PatientModelOptions, optional
+        Options of the ``"patient_model"`` provider's models (its ``adaptive`` is set by the
+        law); default the rigid arm's (:class:`PatientModelOptions`).
 
     Returns
     -------
@@ -58,7 +66,8 @@ def law_providers(
         return {}
 
     def patient_model(feedback, adaptive: bool = False) -> PatientModel:
-        return PatientModel(nominal, reference, feedback, PatientModelOptions(adaptive=adaptive))
+        base = patient_options or PatientModelOptions()
+        return PatientModel(nominal, reference, feedback, replace(base, adaptive=adaptive))
 
     out = {"torque_map": reference_torque_map(nominal, reference), "patient_model": patient_model}
     out.update(torque_providers(arms or SimpleNamespace(nominal=nominal), plant, fatigue))

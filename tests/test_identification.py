@@ -226,3 +226,60 @@ def test_zero_phase_derivatives_of_a_polynomial_are_exact():
     np.testing.assert_allclose(qdd[:, 1], 4.0, atol=1e-7)
     with pytest.raises(ExoIlcInputError, match="fewer than the derivative filter"):
         zero_phase_derivatives(t[:10], q[:10], window=0.05)
+
+
+def _joint_model_trials():
+    """Three exactly known motions of the nominal arm with friction and passive moments."""
+    from exo_ilc.dynamics.joint_models import JointModel, joint_columns
+    from exo_ilc.dynamics.rigid_body import inverse_dynamics_along
+    from exo_ilc.urdf import default_urdf
+
+    arm = ArmModel.load(default_urdf())
+    jm = JointModel(parts=("friction", "passive"))
+    names = jm.names(3)
+    true = {"friction:q1.viscous": 1.0, "friction:q2.viscous": 1.05,
+            "friction:q3.viscous": 0.75, "friction:q3.coulomb": 0.3,
+            "passive:q3.linear": 2.0, "passive:q3.lower": 0.5,
+            "passive:q2*q3@q3": 0.8, "passive:q2.upper": 0.4}  # fmt: skip
+    phi = np.zeros(len(names))
+    for k, v in true.items():
+        phi[names.index(k)] = v
+    t = np.arange(0, 2, 2e-3)
+    trials = []
+    for k, (a, f) in enumerate([([1.2, 0.6, 1.0], 0.7), ([0.5, 1.0, 1.8], 1.1),
+                                ([1.5, 0.3, 0.4], 0.4)]):  # fmt: skip
+        w, a = 2 * np.pi * f, np.asarray(a) / 2
+        q = np.outer(1 - np.cos(w * t), a) + 0.1 * k
+        qd, qdd = np.outer(w * np.sin(w * t), a), np.outer(w**2 * np.cos(w * t), a)
+        tau = inverse_dynamics_along(arm, q, qd, qdd) + joint_columns(jm, q, qd) @ phi
+        trials.append((t, q, tau, qd, qdd))
+    return arm, jm, names, phi, true, trials
+
+
+def test_identification_recovers_friction_and_passive_moments_to_one_percent():
+    arm, jm, names, phi, true, trials = _joint_model_trials()
+    ident = PatientIdentifier(arm, disturbance="none", joint_model=jm, stride=10)
+    for tr in trials:
+        ident.add_trial(*tr)
+    est = ident.estimate()
+    assert len(est.joint_parameter_names) == len(names)  # same order, the joints named
+    for key, value in true.items():
+        assert est.joint_parameters[names.index(key)] == pytest.approx(value, rel=1e-2)
+    # What each part explains is measured: here friction and passive moments, not inertia.
+    assert est.explained["friction"] > 0.1 and est.explained["passive"] > 0.1
+    assert abs(est.explained["inertia"]) < 1e-3 and est.explained["unexplained"] < 1e-6
+
+
+def test_a_trial_not_accepted_never_enters_the_identification():
+    arm, jm, _, _, _, trials = _joint_model_trials()
+    kept = PatientIdentifier(arm, disturbance="none", joint_model=jm, stride=20)
+    marked = PatientIdentifier(arm, disturbance="none", joint_model=jm, stride=20)
+    for tr in trials[:2]:
+        kept.add_trial(*tr)
+        marked.add_trial(*tr)
+    t, q, tau, qd, qdd = trials[2]
+    assert marked.add_trial(t, q, 5 * tau, qd, qdd, accepted=False) is False
+    a, b = kept.estimate(), marked.estimate()
+    assert marked.trials == 2 and b.excluded == 1 and a.excluded == 0
+    np.testing.assert_array_equal(a.joint_parameters, b.joint_parameters)
+    np.testing.assert_array_equal(a.parameters, b.parameters)

@@ -48,9 +48,10 @@ Also identified, optionally: the length of the segment before every joint with a
 placement (a log factor on the placement), since a length mismatch is not representable by
 inertias alone.
 
-The body parameters and their log-Cholesky map live in :mod:`exo_ilc.dynamics.inertia`, the
-result in :mod:`exo_ilc.dynamics.identified`, the checks and derivatives of measured data in
-:mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here too.
+Beside inertia, optionally: joint friction, passive moments and a smooth residual
+(:mod:`exo_ilc.dynamics.joint_models`). The body parameters live in
+:mod:`exo_ilc.dynamics.inertia`, the result in :mod:`exo_ilc.dynamics.identified`, measured
+data in :mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here.
 """
 
 from __future__ import annotations
@@ -70,7 +71,12 @@ from exo_ilc.dynamics.inertia import (
 )
 from exo_ilc.dynamics.joint_models import JointModel, joint_columns
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along
-from exo_ilc.dynamics.trial_data import check_finite, zero_phase_derivatives
+from exo_ilc.dynamics.trial_data import (
+    MeasuredTrial,
+    check_finite,
+    most_redundant,
+    zero_phase_derivatives,
+)
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -82,16 +88,6 @@ __all__ = [
     "Identification",
     "PatientIdentifier",
 ]
-
-
-@dataclass
-class _Trial:
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    F: np.ndarray | None = None  # joint-model columns at the fitted samples
 
 
 @dataclass
@@ -137,11 +133,9 @@ class PatientIdentifier:
         joint hangs from: on the paper's arm the upper arm, which places the elbow), as
         ``log`` of the factor; its derivative is a central difference.
     joint_model : JointModel, optional
-        Joint torques beside inertia (friction, passive moments, a smooth residual:
-        :mod:`exo_ilc.dynamics.joint_models`), fitted in the same least squares as the
-        torque ``F(q, qd) phi`` their columns describe (the model's acceleration is
-        ``FD(q, qd, tau - F phi)``); the residual's parameters with the ridge weight
-        ``joint_model.ridge``. None (default): inertia only.
+        Joint torques ``F(q, qd) phi`` beside inertia (:mod:`exo_ilc.dynamics.joint_models`)
+        in the same fit (acceleration ``FD(q, qd, tau - F phi)``; the residual's parameters
+        with the ridge ``joint_model.ridge``). None (default): inertia only.
     """
 
     nominal: ArmModel
@@ -254,7 +248,6 @@ class PatientIdentifier:
         self._set_theta(theta)
         return out
 
-    # ------------------------------------------------------------------ data
     def add_trial(self, t, q, tau, qd=None, qdd=None, accepted: bool = True) -> bool:
         """Add one trial's samples (a trial not accepted never enters the fit).
 
@@ -313,23 +306,11 @@ class PatientIdentifier:
             q, qd_f, qdd_f = zero_phase_derivatives(t, q, self.smoothing)
             qd = qd_f if qd is None else qd
             qdd = qdd_f
-        F = None
-        if self._nphi:
-            idx = np.arange(0, t.size, self.stride)
-            F = joint_columns(self.joint_model, q[idx], qd[idx])
-        self._trials.append(_Trial(t, q, qd, qdd, tau, F))
+        idx = np.arange(0, t.size, self.stride)
+        F = joint_columns(self.joint_model, q[idx], qd[idx]) if self._nphi else None
+        self._trials.append(MeasuredTrial(t, q, qd, qdd, tau, F))
         if len(self._trials) > self.window:
-            # Drop the most redundant trial: the older of the two closest trajectories (RMS
-            # of q). Trials that move alike carry no information about the model once the
-            # repeating disturbance is removed; the ones that differ must stay.
-            K = len(self._trials)
-            best, drop = np.inf, 0
-            for a in range(K):
-                for b in range(a + 1, K):
-                    d = float(np.sqrt(np.mean((self._trials[a].q - self._trials[b].q) ** 2)))
-                    if d < best:
-                        best, drop = d, a
-            del self._trials[drop]
+            del self._trials[most_redundant(self._trials)]
         return True
 
     @property
@@ -337,7 +318,6 @@ class PatientIdentifier:
         """Trials held (at most ``window``)."""
         return len(self._trials)
 
-    # ------------------------------------------------------------------ model
     def _set_theta(self, theta: np.ndarray) -> None:
         for b, i in enumerate(self.body_ids):
             self._model.inertias[i] = inertia_from_log_cholesky(theta[10 * b : 10 * b + 10])
@@ -346,15 +326,14 @@ class PatientIdentifier:
         self._phi = np.array(theta[self._pin + len(self._placements) :], float)
 
     def _pi_and_jac(self, theta):
-        """Physical parameters (dynamic parameters, log length factors) and d/d theta."""
+        """Physical parameters (dynamic, log length factors, joint model) and d/d theta."""
         pis, jacs = [], []
         for b in range(len(self.body_ids)):
             lc = pin.LogCholeskyParameters(theta[10 * b : 10 * b + 10])
             pis.append(lc.toDynamicParameters())
             jacs.append(lc.calculateJacobian())
-        nk = len(self._placements) + self._nphi
         pis.append(theta[self._pin :])
-        jacs.append(np.eye(nk))
+        jacs.append(np.eye(len(self._placements) + self._nphi))
         return np.concatenate(pis), scipy.linalg.block_diag(*jacs)
 
     def _residuals(self, theta, with_jacobian: bool):
@@ -414,9 +393,7 @@ class PatientIdentifier:
             Zeros without a joint model.
         """
         q = np.atleast_2d(np.asarray(q, float))
-        if not self._nphi:
-            return np.zeros_like(q)
-        return joint_columns(self.joint_model, q, qd) @ self._phi
+        return joint_columns(self.joint_model, q, qd) @ self._phi if self._nphi else 0 * q
 
     def _weights(self) -> np.ndarray:
         K = len(self._trials)

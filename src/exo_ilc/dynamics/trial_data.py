@@ -2,12 +2,54 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.signal import savgol_filter
 
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["check_finite", "zero_phase_derivatives"]
+__all__ = ["MeasuredTrial", "check_finite", "most_redundant", "zero_phase_derivatives"]
+
+
+@dataclass
+class MeasuredTrial:
+    """One trial as the identification holds it.
+
+    Attributes
+    ----------
+    t, q, qd, qdd, tau : arrays
+        Time grid (N,), positions, velocities, accelerations and joint torques (N, n).
+    F : (S, n, p) array or None
+        Joint-model columns at the fitted samples (:func:`~exo_ilc.dynamics.joint_models.
+        joint_columns`), None without a joint model.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    F: np.ndarray | None = None
+
+
+def most_redundant(trials) -> int:
+    """Index of the older of the two trials whose trajectories are closest (RMS of q).
+
+    Trials that move alike carry no information about the model once the repeating
+    disturbance is removed; the ones that differ must stay.
+
+    Parameters
+    ----------
+    trials : sequence of MeasuredTrial
+    """
+    best, drop = np.inf, 0
+    for a in range(len(trials)):
+        for b in range(a + 1, len(trials)):
+            d = float(np.sqrt(np.mean((trials[a].q - trials[b].q) ** 2)))
+            if d < best:
+                best, drop = d, a
+    return drop
 
 
 def check_finite(name: str, x: np.ndarray, columns: tuple[str, ...] | None = None) -> None:

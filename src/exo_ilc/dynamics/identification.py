@@ -48,9 +48,10 @@ Also identified, optionally: the length of the segment before every joint with a
 placement (a log factor on the placement), since a length mismatch is not representable by
 inertias alone.
 
-The body parameters and their log-Cholesky map live in :mod:`exo_ilc.dynamics.inertia`, the
-result in :mod:`exo_ilc.dynamics.identified`, the checks and derivatives of measured data in
-:mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here too.
+Beside inertia, optionally: joint friction, passive moments and a smooth residual
+(:mod:`exo_ilc.dynamics.joint_models`). The body parameters live in
+:mod:`exo_ilc.dynamics.inertia`, the result in :mod:`exo_ilc.dynamics.identified`, measured
+data in :mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here.
 """
 
 from __future__ import annotations
@@ -68,8 +69,14 @@ from exo_ilc.dynamics.inertia import (
     inertia_from_log_cholesky,
     log_cholesky_from_inertia,
 )
+from exo_ilc.dynamics.joint_models import JointModel, joint_columns
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along
-from exo_ilc.dynamics.trial_data import check_finite, zero_phase_derivatives
+from exo_ilc.dynamics.trial_data import (
+    MeasuredTrial,
+    check_finite,
+    most_redundant,
+    zero_phase_derivatives,
+)
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -81,15 +88,6 @@ __all__ = [
     "Identification",
     "PatientIdentifier",
 ]
-
-
-@dataclass
-class _Trial:
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
 
 
 @dataclass
@@ -134,6 +132,10 @@ class PatientIdentifier:
         Also identify a length factor of every non-zero joint placement (the segment a
         joint hangs from: on the paper's arm the upper arm, which places the elbow), as
         ``log`` of the factor; its derivative is a central difference.
+    joint_model : JointModel, optional
+        Joint torques ``F(q, qd) phi`` beside inertia (:mod:`exo_ilc.dynamics.joint_models`)
+        in the same fit (acceleration ``FD(q, qd, tau - F phi)``; the residual's parameters
+        with the ridge ``joint_model.ridge``). None (default): inertia only.
     """
 
     nominal: ArmModel
@@ -149,6 +151,7 @@ class PatientIdentifier:
     max_evaluations: int = 40
     start_weight: float = 1e-6
     lengths: bool = True
+    joint_model: JointModel | None = None
     _trials: list = field(default_factory=list, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
 
@@ -204,10 +207,49 @@ class PatientIdentifier:
         self.parameter_names = tuple(
             f"{b}.{name}" for b in self.body_names for name in PARAMETER_NAMES
         ) + tuple(f"{j}.log_length" for j in self.length_joints)
+        # Joint-model parameters (N m per unit column) after the inertial and length ones.
+        jm, n = self.joint_model, m.nv
+        self.joint_names = jm.names(n, [m.names[j] for j in range(1, m.njoints)]) if jm else ()
+        nj = len(self.joint_names)
+        self._nphi = nj
+        self._phi = np.zeros(nj)
+        self._part = jm.part_of(n) if jm else np.zeros(0, int)
+        self._prior_theta = np.concatenate([self._prior_theta, np.zeros(nj)])
+        self._prior_pi = np.concatenate([self._prior_pi, np.zeros(nj)])
+        self._scale = np.concatenate([self._scale, np.ones(nj)])
+        self._ridge = np.zeros(self._prior_pi.size)
+        if jm and "residual" in jm.parts:
+            self._ridge[self._pin + nk :][self._part == jm.parts.index("residual")] = jm.ridge
+        self.parameter_names = self.parameter_names + self.joint_names
+        self.excluded = 0
 
-    # ------------------------------------------------------------------ data
-    def add_trial(self, t, q, tau, qd=None, qdd=None) -> None:
-        """Add one trial's samples.
+    def _explained(self, theta, w, acc_scale, relative, prior_relative) -> dict:
+        """Share of what the prior leaves (mean square) that each part removes, measured.
+
+        ``"inertia"``: the fit with every joint-model parameter at zero, against the prior;
+        each joint-model part: the fit with that part's parameters at zero, against the
+        full fit. Empty when nothing was fitted.
+        """
+        if not (acc_scale > 0 and prior_relative > 0):
+            return {}
+        base = prior_relative**2
+
+        def relative_without(mask):
+            th = theta.copy()
+            th[self._theta_size - self._nphi :][mask] = 0.0
+            r, _ = self._residuals(th, False)
+            return float(np.sqrt(np.mean(self._scaled_rows(r, w) ** 2))) / acc_scale
+
+        nphi = self._nphi
+        out = {"inertia": (base - relative_without(np.ones(nphi, bool)) ** 2) / base}
+        for i, part in enumerate(self.joint_model.parts if nphi else ()):
+            out[part] = (relative_without(self._part == i) ** 2 - relative**2) / base
+        out["unexplained"] = relative**2 / base
+        self._set_theta(theta)
+        return out
+
+    def add_trial(self, t, q, tau, qd=None, qdd=None, accepted: bool = True) -> bool:
+        """Add one trial's samples (a trial not accepted never enters the fit).
 
         Parameters
         ----------
@@ -221,6 +263,14 @@ class PatientIdentifier:
             Velocities and accelerations; when omitted (or when only qdd is), they come from a
             zero-phase Savitzky-Golay filter of q (:func:`zero_phase_derivatives`) and q is
             replaced by its smoothed version.
+        accepted : bool
+            False for a trial marked rejected or excluded (by the therapist, the session or
+            a check): it is counted in ``excluded`` and never enters the identification.
+
+        Returns
+        -------
+        bool
+            Whether the trial was added.
 
         Raises
         ------
@@ -228,6 +278,9 @@ class PatientIdentifier:
             On shapes that do not match, NaN/Inf (naming sample and column), or a time grid
             different from the earlier trials'.
         """
+        if not accepted:
+            self.excluded += 1
+            return False
         n = self._model.nv
         t = np.asarray(t, float)
         if t.ndim != 1 or t.size < 3:
@@ -253,42 +306,34 @@ class PatientIdentifier:
             q, qd_f, qdd_f = zero_phase_derivatives(t, q, self.smoothing)
             qd = qd_f if qd is None else qd
             qdd = qdd_f
-        self._trials.append(_Trial(t, q, qd, qdd, tau))
+        idx = np.arange(0, t.size, self.stride)
+        F = joint_columns(self.joint_model, q[idx], qd[idx]) if self._nphi else None
+        self._trials.append(MeasuredTrial(t, q, qd, qdd, tau, F))
         if len(self._trials) > self.window:
-            # Drop the most redundant trial: the older of the two closest trajectories (RMS
-            # of q). Trials that move alike carry no information about the model once the
-            # repeating disturbance is removed; the ones that differ must stay.
-            K = len(self._trials)
-            best, drop = np.inf, 0
-            for a in range(K):
-                for b in range(a + 1, K):
-                    d = float(np.sqrt(np.mean((self._trials[a].q - self._trials[b].q) ** 2)))
-                    if d < best:
-                        best, drop = d, a
-            del self._trials[drop]
+            del self._trials[most_redundant(self._trials)]
+        return True
 
     @property
     def trials(self) -> int:
         """Trials held (at most ``window``)."""
         return len(self._trials)
 
-    # ------------------------------------------------------------------ model
     def _set_theta(self, theta: np.ndarray) -> None:
         for b, i in enumerate(self.body_ids):
             self._model.inertias[i] = inertia_from_log_cholesky(theta[10 * b : 10 * b + 10])
         for c, (j, trans) in enumerate(self._placements.items()):
             self._model.jointPlacements[j].translation = trans * np.exp(theta[self._pin + c])
+        self._phi = np.array(theta[self._pin + len(self._placements) :], float)
 
     def _pi_and_jac(self, theta):
-        """Physical parameters (dynamic parameters, log length factors) and d/d theta."""
+        """Physical parameters (dynamic, log length factors, joint model) and d/d theta."""
         pis, jacs = [], []
         for b in range(len(self.body_ids)):
             lc = pin.LogCholeskyParameters(theta[10 * b : 10 * b + 10])
             pis.append(lc.toDynamicParameters())
             jacs.append(lc.calculateJacobian())
-        nk = len(self._placements)
         pis.append(theta[self._pin :])
-        jacs.append(np.eye(nk))
+        jacs.append(np.eye(len(self._placements) + self._nphi))
         return np.concatenate(pis), scipy.linalg.block_diag(*jacs)
 
     def _residuals(self, theta, with_jacobian: bool):
@@ -301,15 +346,18 @@ class PatientIdentifier:
         r = np.empty((K, S, n))
         G = np.empty((K, S, n, p)) if with_jacobian else None
         aba, minv, reg = pin.aba, pin.computeMinverse, pin.computeJointTorqueRegressor
-        cols = self._cols
+        cols, nphi, phi = self._cols, self._nphi, self._phi
         for k, tr in enumerate(self._trials):
+            tau = tr.tau[idx] - (tr.F @ phi if nphi else 0.0)
             for s, i in enumerate(idx):
                 q, v = tr.q[i], tr.qd[i]
-                a = aba(model, data, q, v, tr.tau[i])
+                a = aba(model, data, q, v, tau[s])
                 r[k, s] = tr.qdd[i] - a
                 if with_jacobian:
                     Mi = minv(model, data, q)
                     G[k, s, :, : self._pin] = Mi @ reg(model, data, q, v, a)[:, cols]
+                    if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F
+                        G[k, s, :, p - nphi :] = Mi @ tr.F[s]
         if with_jacobian and self._placements:
             step = 1e-6
             for c in range(len(self._placements)):
@@ -330,7 +378,22 @@ class PatientIdentifier:
 
     @property
     def _theta_size(self) -> int:
-        return self._pin + len(self._placements)
+        return self._pin + len(self._placements) + self._nphi
+
+    def joint_torque(self, q, qd) -> np.ndarray:
+        """The identified joint-model torque ``F(q, qd) phi`` (N m) at samples (S, n).
+
+        Parameters
+        ----------
+        q, qd : (S, n) arrays
+
+        Returns
+        -------
+        (S, n) array
+            Zeros without a joint model.
+        """
+        q = np.atleast_2d(np.asarray(q, float))
+        return joint_columns(self.joint_model, q, qd) @ self._phi if self._nphi else 0 * q
 
     def _weights(self) -> np.ndarray:
         K = len(self._trials)
@@ -425,7 +488,7 @@ class PatientIdentifier:
             rank = int(np.sum(sv > self.rank_tolerance * sv[0])) if sv[0] > 0 else 0
             return Gs, sv, vt, rank
 
-        weak = rows(np.sqrt(self.prior_weight) * np.eye(p), self._prior_pi)
+        weak = rows(np.diag(np.sqrt(np.maximum(self.prior_weight, self._ridge))), self._prior_pi)
         estimable = np.zeros(p, bool)
         rank = 0
         unidentified = None
@@ -504,9 +567,11 @@ class PatientIdentifier:
         se[~estimable] = np.inf
         if acc_scale > 0 and unidentified is not None:
             messages.extend(unidentified.messages())
+        explained = self._explained(theta, w, acc_scale, relative, prior_relative)
         last = self._trials[-1]
-        eta = last.qdd - forward_dynamics_along(self._model, last.q, last.qd, last.tau, self._data)
-        nb, ni = len(self.body_ids), self._pin
+        tau = last.tau - self.joint_torque(last.q, last.qd)
+        eta = last.qdd - forward_dynamics_along(self._model, last.q, last.qd, tau, self._data)
+        nb, ni, nk = len(self.body_ids), self._pin, len(self._placements)
         return Identification(
             model=pin.Model(self._model),
             body_names=self.body_names,
@@ -515,9 +580,14 @@ class PatientIdentifier:
             standard_errors=se[:ni].reshape(nb, 10),
             estimable=estimable[:ni].reshape(nb, 10),
             length_joints=self.length_joints,
-            length_factors=np.exp(pi[ni:]),
-            length_standard_errors=np.exp(pi[ni:]) * se[ni:],
-            length_estimable=estimable[ni:],
+            length_factors=np.exp(pi[ni : ni + nk]),
+            length_standard_errors=np.exp(pi[ni : ni + nk]) * se[ni : ni + nk],
+            length_estimable=estimable[ni : ni + nk],
+            joint_parameter_names=self.joint_names,
+            joint_parameters=pi[ni + nk :].copy(),
+            joint_standard_errors=se[ni + nk :].copy(),
+            explained=explained,
+            excluded=self.excluded,
             rank=rank,
             residual_rms=residual_rms,
             relative_residual=relative,

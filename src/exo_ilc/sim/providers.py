@@ -19,44 +19,55 @@ place a run (the paper job, ``compare``, cohorts) builds them:
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
+from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import reference_torque_map
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
-from exo_ilc.sim.plants import NonlinearPlant, Plant
+from exo_ilc.sim.plants import Plant
 from exo_ilc.sim.torque_map import FatigueSchedule, torque_providers
 
 __all__ = ["law_providers"]
 
 
 def law_providers(
-    plant: Plant, reference: Reference, arms=None, fatigue: FatigueSchedule | None = None
+    plant: Plant,
+    reference: Reference,
+    arms=None,
+    fatigue: FatigueSchedule | None = None,
+    patient_options: PatientModelOptions | None = None,
 ) -> dict:
     """Every provider of the registry's laws for one run on ``plant``.
 
     Parameters
     ----------
     plant : Plant
-        The run's plant; the providers exist on the nonlinear arm only (its ``nominal``
-        model is the controller's).
+        The run's plant; the providers exist on every plant with a ``nominal``
+        :class:`~exo_ilc.dynamics.rigid_body.ArmModel` (the controller's computed-torque
+        model: the nonlinear arm, the musculoskeletal arm), not on the linearized loop.
     reference : Reference
     arms : ScenarioArms, optional
         The run's arms (default: the plant's nominal model is the controller's).
     fatigue : FatigueSchedule, optional
         Effort limits falling from trial to trial (``learning_options``'s ``before_trial``).
+    patient_options : PatientModelOptions, optional
+        Options of the ``"patient_model"`` provider's models (its ``adaptive`` is set by the
+        law); default the rigid arm's (:class:`PatientModelOptions`).
 
     Returns
     -------
     dict
-        Empty on the linearized plant.
+        Empty on a plant without a nominal arm (the linearized plant).
     """
-    if not isinstance(plant, NonlinearPlant):
+    nominal = getattr(plant, "nominal", None)
+    if not isinstance(nominal, ArmModel):
         return {}
-    nominal = plant.nominal
 
     def patient_model(feedback, adaptive: bool = False) -> PatientModel:
-        return PatientModel(nominal, reference, feedback, PatientModelOptions(adaptive=adaptive))
+        base = patient_options or PatientModelOptions()
+        return PatientModel(nominal, reference, feedback, replace(base, adaptive=adaptive))
 
     out = {"torque_map": reference_torque_map(nominal, reference), "patient_model": patient_model}
     out.update(torque_providers(arms or SimpleNamespace(nominal=nominal), plant, fatigue))

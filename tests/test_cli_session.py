@@ -43,12 +43,13 @@ def _files(session_root) -> list[str]:
 def test_add_of_several_trials_adds_none_when_one_is_refused(capsys, work):
     """Exit 2 means nothing changed: every trial is checked before any is added."""
     s = work / "S"
-    before = sorted(p.name for p in (s / "records").iterdir())
+    before = {p.relative_to(s): p.read_bytes() for p in s.rglob("*") if p.is_file()}
     proc = run_cli(capsys, "session", "add", s, work / "t0.csv", work / "bad.csv", work / "t1.csv")
     assert proc.stdout == ""
     assert_one_line(proc, "nothing was added")
     assert "bad.csv" in proc.stderr
-    assert _files(s) == [] and sorted(p.name for p in (s / "records").iterdir()) == before
+    after = {p.relative_to(s): p.read_bytes() for p in s.rglob("*") if p.is_file()}
+    assert _files(s) == [] and after == before
 
 
 def test_add_help_documents_its_exit_codes(capsys):
@@ -150,10 +151,9 @@ def test_sigterm_during_add_finishes_the_trials_and_says_so(work):
         env=cli_env(),
     )
     records = work / "S" / "records"
-    before = len(list(records.iterdir()))
     try:
         deadline = time.monotonic() + 60
-        while len(list(records.iterdir())) == before:  # the first trial is being committed
+        while not (records.is_dir() and any(records.iterdir())):  # the first trial is in
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.001)
         proc.send_signal(signal.SIGTERM)

@@ -167,3 +167,39 @@ def test_the_patient_of_an_arm_is_scaled_segment_by_segment_or_by_one_factor(tmp
     nominal = [inertia.mass for inertia in arms.nominal.model.inertias]
     patient = [inertia.mass for inertia in arms.patient.model.inertias]
     np.testing.assert_allclose(patient, 1.2 * np.asarray(nominal))
+
+
+def test_the_musculoskeletal_scenarios_are_named_not_run_by_default():
+    from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS
+
+    myo = {"myo_passive", "myo_tone", "myo_spastic"}
+    assert myo <= set(SCENARIOS) and not myo & set(DEFAULT_SCENARIOS)
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("[musculoskeletal]\ntone = { all = 2.0 }\n", r"musculoskeletal.tone.all: 2.0 is outside"),
+        ("[musculoskeletal]\nspasticity_groups = [1]\n", "musculoskeletal.spasticity_groups"),
+        ("[patient_model]\nsecant_pairs = -1\n", "patient_model.secant_pairs: -1 is outside"),
+    ],
+)
+def test_musculoskeletal_and_patient_model_keys_are_checked(tmp_path, text, match):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ExoIlcInputError, match=match):
+        load_scenario(p)
+
+
+def test_a_musculoskeletal_scenario_runs_through_the_one_assembly(tmp_path):
+    pytest.importorskip("mujoco")
+    from exo_ilc.sim.musculoskeletal import MusculoskeletalPlant
+
+    base = _scenario(tmp_path).overridden({"run": {"duration": 0.5}}, "test")
+    scenario = case_scenario(base, "myo_passive").overridden(
+        {"run": {"duration": 0.5, "dt": 0.004}}, "test"
+    )
+    setup = setup_run(scenario, law="newton_ilc", params={"r": 1e-7})
+    assert isinstance(setup.plant, MusculoskeletalPlant) and "patient_model" in setup.providers
+    err = setup.run(3).records["max_abs_error"].max(axis=1)
+    assert err[-1] < 0.7 * err[0]

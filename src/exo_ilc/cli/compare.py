@@ -28,7 +28,11 @@ def add_parser(sub) -> None:
     common.add_arm_options(p)
     p.add_argument("--out", required=True, help="output folder (compare.csv, figures)")
     common.add_laws_option(p, "all")
-    p.add_argument("--scenarios", default=None, help="comma-separated, each once (default: all)")
+    p.add_argument(
+        "--scenarios",
+        default=None,
+        help="comma-separated, each once (default: all but the musculoskeletal ones)",
+    )
     p.add_argument("--iterations", type=int, default=50, help="1 to 100000 (default 50)")
     p.add_argument(
         "--seed",
@@ -52,6 +56,7 @@ def run(args) -> int:
     """
     import tempfile
 
+    from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS
     from exo_ilc.control.registry import LAWS
     from exo_ilc.interrupt import deferred_signals, received
     from exo_ilc.io import atomic_write_bytes, open_run_folder
@@ -59,10 +64,9 @@ def run(args) -> int:
     from exo_ilc.report.figures import fig_compare, save_figure
     from exo_ilc.scenario import load_run_scenario
     from exo_ilc.sim.compare import compare, compare_csv, compare_iterations_csv
-    from exo_ilc.sim.scenarios import SCENARIOS
 
     laws = common.names(args.laws, LAWS, "--laws")
-    scenarios = common.names(args.scenarios, SCENARIOS, "--scenarios")
+    scenarios = common.names(args.scenarios, SCENARIOS, "--scenarios", DEFAULT_SCENARIOS)
     scenario = load_run_scenario(
         args.config, args.iterations, args.engine, common.arm_override(args)
     )

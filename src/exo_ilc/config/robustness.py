@@ -16,7 +16,13 @@ from exo_ilc.config.checks import validate
 from exo_ilc.config.scenario import PLANTS, SCHEMA, Scenario
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["RobustnessScenario", "robustness_scenarios", "SCENARIOS", "case_scenario"]
+__all__ = [
+    "RobustnessScenario",
+    "robustness_scenarios",
+    "SCENARIOS",
+    "DEFAULT_SCENARIOS",
+    "case_scenario",
+]
 
 ROBUSTNESS_FILE = "robustness.toml"
 
@@ -29,15 +35,19 @@ class RobustnessScenario:
     ----------
     name : str
     description : str
-    plant : {"linearized", "nonlinear"}
+    plant : {"linearized", "nonlinear", "musculoskeletal"}
     override : dict
         Scenario keys set on top of the user's scenario.
+    default : bool
+        Whether ``compare`` runs it when no ``--scenarios`` are given (the musculoskeletal
+        ones need the ``myo`` extra and are named explicitly).
     """
 
     name: str
     description: str
     plant: str
     override: dict
+    default: bool = True
 
 
 @lru_cache(maxsize=1)
@@ -48,14 +58,17 @@ def _load() -> dict[str, RobustnessScenario]:
     out = {}
     for name, entry in data.items():
         where = f"{ROBUSTNESS_FILE}: [{name}]"
-        extra = set(entry) - {"description", "plant", "override"}
+        extra = set(entry) - {"description", "plant", "override", "default"}
         if extra:
             raise ExoIlcInputError(f"{where}: unknown key {sorted(extra)[0]!r}")
         if entry.get("plant") not in PLANTS:
             raise ExoIlcInputError(f"{where}.plant: must be one of {', '.join(PLANTS)}")
         override = validate(entry.get("override", {}), SCHEMA, (), f"{where}.override")
+        default = entry.get("default", True)
+        if not isinstance(default, bool):
+            raise ExoIlcInputError(f"{where}.default: expected true or false")
         out[name] = RobustnessScenario(
-            name, str(entry.get("description", "")), entry["plant"], override
+            name, str(entry.get("description", "")), entry["plant"], override, default
         )
     return out
 
@@ -72,6 +85,8 @@ def robustness_scenarios() -> dict[str, RobustnessScenario]:
 
 #: Names of the robustness scenarios, in table order.
 SCENARIOS = tuple(_load())
+#: The scenarios ``compare`` runs when none are named.
+DEFAULT_SCENARIOS = tuple(name for name, spec in _load().items() if spec.default)
 
 
 def case_scenario(scenario: Scenario, name: str) -> Scenario:

@@ -23,30 +23,23 @@ from pathlib import Path
 import numpy as np
 
 from exo_ilc.config.checks import (
-    boolean,
-    choice,
     merge,
-    number,
-    string,
     validate,
-    vector,
-    where,
 )
 from exo_ilc.config.joints import (
     PAPER_JOINTS,
     adapt_defaults,
     arm_joint_names,
-    disturbance_table,
     disturbance_terms,
-    joint_values,
     resolve_joints,
-    segment_values,
     tables_over_lists,
 )
+from exo_ilc.config.schema import PAPER_LAW_OPTIONS as _OPTIONS
+from exo_ilc.config.schema import PLANTS, SCHEMA
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.schedules import StepSchedule
 from exo_ilc.control.sgn_pdd2 import SgnPDD2, SgnPDD2Options
-from exo_ilc.disturbance import Disturbance, check_terms
+from exo_ilc.disturbance import Disturbance
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 
@@ -57,131 +50,16 @@ __all__ = [
     "PAPER_SCENARIO",
     "N_JOINTS",
     "MAX_SAMPLES",
+    "PLANTS",
+    "SCHEMA",
 ]
 
 #: The paper's arm's number of joints (a scenario's own is :attr:`Scenario.n_joints`).
 N_JOINTS = PAPER_JOINTS
-#: The plants a scenario can run on.
-PLANTS = ("linearized", "nonlinear")
 PAPER_SCENARIO = "paper.toml"
 #: Most samples per trial (run.duration / run.dt + 1): 10^6 samples are 8 MB per signal and
 #: joint, and a run keeps about a dozen signals per kept iteration.
 MAX_SAMPLES = 1_000_000
-
-
-def _law_params(value, path):
-    if not isinstance(value, dict):
-        raise ExoIlcInputError(f"{where(path)}: expected a table of the law's gains")
-    return value  # checked against the chosen law in Scenario.__post_init__
-
-
-def _plants(value, path):
-    if not isinstance(value, list) or not value:
-        raise ExoIlcInputError(f"{where(path)}: expected a non-empty list of plant names")
-    for v in value:
-        choice(*PLANTS)(v, path)
-    if len(set(value)) != len(value):
-        raise ExoIlcInputError(f"{where(path)}: a plant is listed twice")
-    return value
-
-
-def _terms(value, path):
-    if not isinstance(value, list):
-        raise ExoIlcInputError(f"{where(path)}: expected a list of term tables")
-    check_terms(value, where(path))
-    return value
-
-
-_OPTIONS = SgnPDD2Options.choices()
-
-
-def _law_type(value, path):
-    from exo_ilc.control.registry import LAWS
-
-    return choice(*LAWS)(value, path)
-
-
-_SCHEDULE = {"thresholds": vector(lo=0.0), "values": vector(lo=0.0, allow_nan=True)}
-
-SCHEMA = {
-    "run": {
-        "iterations": number(1, 100_000, integer=True),
-        "duration": number(0.0, 3600.0, open_lo=True),
-        "dt": number(0.0, 1.0, open_lo=True),
-        "tolerance": number(0.0, 10.0, open_lo=True),
-        "keep_iterations": vector(lo=1, integer=True, minlen=0),
-        "plants": _plants,
-        "seed": number(0, 2**63 - 1, integer=True),
-    },
-    "arm": {
-        "body_mass": number(20.0, 250.0),
-        "height": number(1.0, 2.3),
-        "table": choice("winter", "de_leva"),
-        "sex": choice("", "male", "female"),
-        "joints": choice(3, 7),
-        "urdf": string,
-    },
-    "reference": {
-        "type": choice("quintic", "file"),
-        "q_initial": joint_values(-2 * math.pi, 2 * math.pi),
-        "q_final": joint_values(-2 * math.pi, 2 * math.pi),
-        "file": string,
-    },
-    "feedback": {
-        "kp": joint_values(0.0, 1e6),
-        "kv": joint_values(0.0, 1e6),
-    },
-    "law": {
-        "type": _law_type,
-        "params": _law_params,
-        **{name: choice(*allowed) for name, allowed in _OPTIONS.items()},
-        "sign_deadband": number(0.0, 1.0),
-        "forgetting_rate": number(0.0, 1.0),
-        "forgetting_cutoff_hz": number(0.0, 1e4, open_lo=True),
-        "M": _SCHEDULE,
-        "M1": _SCHEDULE,
-        "M2": _SCHEDULE,
-    },
-    "disturbance": disturbance_table(_terms),  # joint1..jointN or joint names
-    "nonlinear": {
-        "patient_mass_factor": segment_values(0.1, 10.0),
-        "patient_length_factor": segment_values(0.5, 2.0),
-        "patient_com_shift": segment_values(-0.5, 0.5),
-        "saturate": boolean,
-        "effort_limit": joint_values(0.0, 1e4, open_lo=True, optional=True),
-        "effort_fatigue": number(0.0, 0.5),
-        "anti_windup": choice("freeze", "project", "off"),
-        "with_disturbance": boolean,
-        "engine": choice("compiled", "pinocchio"),
-    },
-    "initial_state": {
-        "q_offset": joint_values(-1.0, 1.0),
-        "offset_sigma": number(0.0, 1.0),
-    },
-    "measurement": {
-        "q_noise_sigma": number(0.0, 1.0),
-        "derivative_window": number(0.0, 10.0),
-    },
-    "disturbance_variation": {
-        "scale_spread": number(0.0, 10.0),
-        "sine_amplitude": number(0.0, 1e3),
-    },
-    "patient": {  # exo_ilc.sim.human: the patient's voluntary torque
-        "capacity_start": number(0.0, 1.0),
-        "capacity_end": number(0.0, 1.0),
-        "capacity_trials": number(1, 100_000, integer=True),
-        "retention": number(0.0, 1.0, open_lo=True),
-        "error_gain": joint_values(0.0, 1e6),
-        "velocity_gain": joint_values(0.0, 1e6),
-        "lead": number(0.0, 10.0),
-        "slacking": number(0.0, 1.0),
-        "initial_effort": number(0.0, 1.0),
-    },
-    "safety": {
-        "max_abs_q": number(0.0, 1e6, open_lo=True),
-        "max_abs_qd": number(0.0, 1e6, open_lo=True),
-    },
-}
 
 
 def _resolve(base_dir: Path | None, name: str) -> Path:

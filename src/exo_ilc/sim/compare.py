@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exo_ilc.config.checks import check_names
-from exo_ilc.config.robustness import SCENARIOS, case_scenario
+from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS, case_scenario
 from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import LAWS
 from exo_ilc.sim.learning import LearningRun
@@ -191,7 +191,7 @@ def compare_iterations_csv(results: list[CaseResult]) -> str:
 
 def compare(
     laws=LAWS,
-    scenarios=SCENARIOS,
+    scenarios=DEFAULT_SCENARIOS,
     iterations: int = 50,
     seed: int = 0,
     workers: int | None = None,

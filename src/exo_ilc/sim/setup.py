@@ -33,6 +33,7 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import patient_from_config
 from exo_ilc.sim.learning import LearningRun, StopReason, run_learning
+from exo_ilc.sim.patient_model import PatientModelOptions
 from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, Plant, StateBound
 from exo_ilc.sim.providers import law_providers
 
@@ -113,17 +114,20 @@ def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> Scenari
 
 
 def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None) -> Plant:
-    """The plant called ``name`` ("linearized" or "nonlinear") of the scenario.
+    """The plant called ``name`` of the scenario.
 
     The nonlinear plant uses the engine of the scenario's ``nonlinear.engine``
-    ("compiled" or "pinocchio").
+    ("compiled" or "pinocchio"); the musculoskeletal plant is MyoSuite's arm with the
+    ``[musculoskeletal]`` options, driven by the nominal arm's computed torque (the
+    ``myo`` extra).
 
     Parameters
     ----------
     scenario : Scenario
-    name : {"linearized", "nonlinear"}
+    name : {"linearized", "nonlinear", "musculoskeletal"}
     arms : ScenarioArms, optional
-        Arms already built for the scenario (needed by the nonlinear plant).
+        Arms already built for the scenario (needed by the nonlinear and musculoskeletal
+        plants).
 
     Returns
     -------
@@ -134,10 +138,33 @@ def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None)
     disturbance = scenario.disturbance()
     if name == "linearized":
         return LinearizedPlant(scenario.n_joints, disturbance, bound)
+    if name in ("nonlinear", "musculoskeletal") and arms is None:
+        raise ExoIlcInputError(f"the {name} plant needs the scenario's arms")
+    cfg = scenario.config["nonlinear"]
+    if name == "musculoskeletal":
+        from exo_ilc.sim.musculoskeletal import MusculoskeletalPlant
+
+        myo = scenario.config["musculoskeletal"]
+        spasticity = None
+        if myo["spasticity_gain"] > 0:
+            spasticity = {
+                "gain": myo["spasticity_gain"],
+                "threshold": myo["spasticity_threshold"],
+                "delay_ms": myo["spasticity_delay_ms"],
+                "groups": tuple(myo["spasticity_groups"]),
+            }
+        return MusculoskeletalPlant(
+            nominal=arms.nominal,
+            passive_scale=myo["passive_scale"],
+            tone=dict(myo["tone"]) or None,
+            spasticity=spasticity,
+            body_mass=myo["body_mass"] or None,
+            disturbance=disturbance if cfg["with_disturbance"] else None,
+            saturate=cfg["saturate"],
+            bound=bound,
+            effort_limit=cfg["effort_limit"] or None,
+        )
     if name == "nonlinear":
-        if arms is None:
-            raise ExoIlcInputError("the nonlinear plant needs the scenario's arms")
-        cfg = scenario.config["nonlinear"]
         return NonlinearPlant(
             arms.patient,
             arms.nominal,
@@ -147,7 +174,7 @@ def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None)
             effort_limit=cfg["effort_limit"] or None,
             engine=cfg["engine"],
         )
-    raise ExoIlcInputError(f"unknown plant {name!r} (linearized, nonlinear)")
+    raise ExoIlcInputError(f"unknown plant {name!r} (linearized, nonlinear, musculoskeletal)")
 
 
 def _noisy_measurement(
@@ -408,7 +435,13 @@ def setup_run(
     arms = build_arms(scenario, workdir) if arms is None else arms
     built_plant = build_plant(scenario, plant_name, arms)
     options = learning_options(scenario, reference, seed)  # per run: some hold trial state
-    providers = law_providers(built_plant, reference, arms, options.get("before_trial"))
+    learned = scenario.config["patient_model"]
+    patient_options = PatientModelOptions(
+        secant_pairs=learned["secant_pairs"], trust_region=learned["trust_region"]
+    )
+    providers = law_providers(
+        built_plant, reference, arms, options.get("before_trial"), patient_options
+    )
     name = scenario.law_name if law is None else law
     needs = REGISTRY[name].needs if name in REGISTRY else ()
     missing = tuple(need for need in needs if need not in providers)

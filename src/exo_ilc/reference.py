@@ -5,9 +5,9 @@
 * :meth:`Reference.from_arrays` -- any sampled motion; missing derivatives come from a
   quintic smoothing-free interpolating spline (scipy).
 * :meth:`Reference.from_callable` -- a function of time returning q, or (q, qd, qdd).
-* :meth:`Reference.from_file` -- a CSV (with a ``t,q1,q2,q3`` header or without one) or an
-  OpenSim ``.mot``/``.sto`` file, read by :func:`exo_ilc.io.read_reference_file`, the one
-  reader every command uses.
+* :meth:`Reference.from_file` -- a CSV (with a header ``t`` and ``q1..qN`` or ``q_<joint>``,
+  or ``t, q1..qN`` without one) or an OpenSim ``.mot``/``.sto`` file, read by
+  :func:`exo_ilc.io.read_reference_file`, the one reader every command and scenario uses.
 """
 
 from __future__ import annotations
@@ -224,16 +224,18 @@ class Reference:
         dt: float | None = None,
         dt_option: str = "--dt",
         max_bytes: int = MAX_TABLE_BYTES,
+        joints=None,
     ) -> Reference:
         """A reference read from a file: shifted to start at 0, uniform, resampled on request.
 
         Parameters
         ----------
         path : path-like
-            ``.csv`` (``t,q1,q2,q3`` with that header or without one; a UTF-8 byte order mark,
-            trailing blank and ``#`` lines accepted) or OpenSim ``.mot``/``.sto``.
-        columns : sequence of three str, optional
-            OpenSim columns for q1, q2, q3 (``-name`` flips a sign).
+            ``.csv`` (a header ``t`` and ``q1..qN`` or ``q_<joint>``, or ``t, q1..qN`` without
+            a header; a UTF-8 byte order mark, trailing blank and ``#`` lines accepted) or
+            OpenSim ``.mot``/``.sto``.
+        columns : sequence of str, optional
+            OpenSim columns for q1..qN (``-name`` flips a sign).
         dt : float, optional
             Sample time of the result (s): the file's grid is resampled by cubic spline
             unless its step already equals ``dt``. The new grid's size is checked before it
@@ -242,11 +244,14 @@ class Reference:
             What to name when ``dt`` does not fit the motion (``--dt``, ``run.dt``).
         max_bytes : int
             Largest file read.
+        joints : None, int or sequence of str
+            The arm's joints, their names or their number (:func:`exo_ilc.io.joint_spec`);
+            default the paper's three.
 
         Returns
         -------
         Reference
-            Named after the file's stem.
+            Named after the file's stem, one column per joint.
 
         Raises
         ------
@@ -254,7 +259,7 @@ class Reference:
             One line naming the file (and line, sample, column) or ``dt_option``.
         """
         path = Path(path)
-        t, q = read_reference_file(path, columns, max_bytes)
+        t, q = read_reference_file(path, columns, max_bytes, joints)
         t = np.asarray(t, float) - float(t[0])
         if t.size < 6:
             raise ExoIlcInputError(f"{path}: a reference needs at least 6 samples, has {t.size}")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import tomllib
-import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -460,7 +459,12 @@ class Scenario:
         return float(self.config["run"]["tolerance"])
 
     def reference(self) -> Reference:
-        """q_d on the scenario's grid."""
+        """q_d on the scenario's grid.
+
+        ``type = "file"`` reads ``reference.file`` like every command
+        (:meth:`Reference.from_file`: a header of ``t`` and ``q1..qN`` or ``q_<joint>``, or none;
+        ``.mot``/``.sto``) with the arm's joints, resampled to ``run.dt``.
+        """
         cfg, run = self.config["reference"], self.config["run"]
         if cfg["type"] == "quintic":
             ref = Reference.quintic(cfg["q_final"], run["duration"], run["dt"], cfg["q_initial"])
@@ -468,32 +472,14 @@ class Scenario:
         path = self.resolve(cfg["file"])
         where = f"reference.file {str(path)!r}"
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # numpy warns on an empty file: we say it
-                table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
-        except (OSError, ValueError) as exc:
-            raise ExoIlcInputError(f"{where}: cannot read it: {exc}") from None
-        n = self.n_joints
-        if table.size == 0:
-            raise ExoIlcInputError(f"{where}: no data rows (expected columns t, q1..q{n})")
-        if table.shape[1] != n + 1:
-            raise ExoIlcInputError(
-                f"{where}: expected columns t, q1..q{n}, got {table.shape[1]} columns"
+            ref = Reference.from_file(
+                path, dt=run["dt"], dt_option="run.dt", joints=self.joint_names
             )
-        bad = np.argwhere(~np.isfinite(table))
-        if bad.size:
-            row, col = (int(i) for i in bad[0])
-            name = "t" if col == 0 else f"q{col}"
-            raise ExoIlcInputError(
-                f"{where}: data row {row + 1}, column {name} is {float(table[row, col])!r} "
-                "(every value must be finite)"
-            )
-        try:
-            ref = Reference.from_arrays(table[:, 0], table[:, 1:], name=path.stem)
-            if not math.isclose(ref.dt, run["dt"], rel_tol=1e-9):
-                ref = ref.resampled(run["dt"])
         except ExoIlcInputError as exc:
-            raise ExoIlcInputError(f"{where}: {exc}") from None
+            message = str(exc)
+            if message.startswith(f"{path}: "):
+                message = message[len(str(path)) + 2 :]
+            raise ExoIlcInputError(f"{where}: {message}") from None
         return self._within_safety(ref, where)
 
     def _within_safety(self, ref: Reference, where: str) -> Reference:

@@ -3,23 +3,53 @@
 Readers are strict: every problem is one :class:`~exo_ilc.errors.ExoIlcInputError` line naming
 the file, the line or sample and the column. Nothing here knows about sessions, joints' limits
 or references' derivatives.
+
+Columns of a joint's signal are named by number or by joint, in any mix: joint k's position is
+``q<k>`` (``q1`` .. ``qN``) or ``q_<joint>`` (``q_elbow_flexion``), likewise ``qd``, ``qdd``,
+``tau``, ``u``. A reader takes the arm's joints (``joints``: their names, or their number when
+only the numbered form applies; default the paper's three) and maps either form onto the
+numbered one (:meth:`Table.column` accepts both). A file without a header line holds exactly
+``t, q1..qN``.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.io.columns import (
+    PAPER_JOINTS,
+    TRIAL_OPTIONAL,
+    TRIAL_REQUIRED,
+    TRIAL_SIGNALS,
+    joint_aliases,
+    joint_columns,
+    joint_spec,
+    trial_columns,
+)
+from exo_ilc.io.text import (
+    MAX_SAMPLES,
+    MAX_TABLE_BYTES,
+    check_sample_count,
+    read_text_table,
+    table_text,
+)
 
 __all__ = [
     "MAX_TABLE_BYTES",
     "MAX_SAMPLES",
     "check_sample_count",
     "table_text",
+    "PAPER_JOINTS",
+    "TRIAL_SIGNALS",
+    "joint_spec",
+    "joint_columns",
+    "joint_aliases",
     "Table",
     "read_text_table",
     "read_csv_table",
@@ -28,20 +58,9 @@ __all__ = [
     "read_trial_csv",
     "TRIAL_REQUIRED",
     "TRIAL_OPTIONAL",
+    "trial_columns",
     "csv_bytes",
 ]
-
-#: Largest table file read (bytes): a 10-minute trial at 1 kHz with every optional column is
-#: about 60 MB of text; anything larger is refused before it is read.
-MAX_TABLE_BYTES = 128 * 1024 * 1024
-
-#: Most samples a table (reference or trial) may hold: 16 minutes at 1 kHz. Checked before
-#: any array of that size is allocated (:func:`check_sample_count`).
-MAX_SAMPLES = 10**6
-
-#: Columns a trial CSV must have, and the optional ones (n = 3 joints).
-TRIAL_REQUIRED = ("t", "q1", "q2", "q3")
-TRIAL_OPTIONAL = tuple(f"{p}{j}" for p in ("qd", "qdd", "tau", "u") for j in (1, 2, 3))
 
 
 @dataclass(frozen=True)
@@ -51,39 +70,63 @@ class Table:
     Attributes
     ----------
     columns : tuple of str
-        Column names in file order.
+        Column names in file order, as the file spells them.
     data : (N, m) array
         One row per sample.
     first_line : int
         1-based line number of the first data row (sample 0), for messages.
     source : str
         The file name, for messages.
+    aliases : mapping of str to str
+        Numbered column name -> the joint-named column of the file standing for it
+        (``q2`` -> ``q_shoulder_flexion``); empty when the file numbers its columns.
     """
 
     columns: tuple
     data: np.ndarray
     first_line: int
     source: str
+    aliases: Mapping = field(default_factory=dict, compare=False)
+
+    def label(self, name: str) -> str:
+        """The file's name of column ``name`` (numbered or as in the file).
+
+        Parameters
+        ----------
+        name : str
+            Column name.
+        """
+        return self.aliases.get(name, name)
+
+    def index(self, name: str) -> int:
+        """The position of column ``name`` (numbered or as in the file) in :attr:`columns`.
+
+        Parameters
+        ----------
+        name : str
+            Column name.
+        """
+        return self.columns.index(self.label(name))
 
     def column(self, name: str) -> np.ndarray:
-        """The samples of column ``name``.
+        """The samples of column ``name`` (numbered or as in the file).
 
         Parameters
         ----------
         name : str
             Column name.
         """
-        return self.data[:, self.columns.index(name)]
+        return self.data[:, self.index(name)]
 
     def has(self, name: str) -> bool:
-        """Whether the table has column ``name``.
+        """Whether the table has column ``name`` (numbered or as in the file).
 
         Parameters
         ----------
         name : str
             Column name.
         """
-        return name in self.columns
+        return self.label(name) in self.columns
 
     def line_of(self, sample: int) -> int:
         """1-based line number of sample ``sample`` (0-based).
@@ -94,94 +137,6 @@ class Table:
             Sample index (0-based).
         """
         return self.first_line + int(sample)
-
-
-def _read_limited(path, max_bytes: int) -> bytes:
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise ExoIlcInputError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise ExoIlcInputError(f"{path}: cannot read it: {exc.strerror}") from None
-    if not path.is_file():
-        raise ExoIlcInputError(f"{path}: not a regular file")
-    if size > max_bytes:
-        raise ExoIlcInputError(f"{path}: {size} bytes is over the size limit of {max_bytes} bytes")
-    with open(path, "rb") as fh:
-        raw = fh.read(max_bytes + 1)
-    if len(raw) > max_bytes:  # grew while we read it
-        raise ExoIlcInputError(f"{path}: over the size limit of {max_bytes} bytes")
-    return raw
-
-
-def check_sample_count(where, samples: int) -> None:
-    """Refuse more than :data:`MAX_SAMPLES` samples, before anything that large is allocated.
-
-    Parameters
-    ----------
-    where : str or path-like
-        What to name in the message (a file, ``--dt``).
-    samples : int or float
-        The number of samples asked for (a float such as T / dt + 1 is accepted).
-
-    Raises
-    ------
-    ExoIlcInputError
-        Over the limit.
-    """
-    if not samples <= MAX_SAMPLES:
-        raise ExoIlcInputError(
-            f"{where}: {float(samples):.4g} samples, over the limit of {MAX_SAMPLES:.0e} "
-            "(a longer sample time or a shorter motion)"
-        )
-
-
-def table_text(path, raw: bytes) -> str:
-    """The text of a table file's bytes, refusing what is not a complete text file.
-
-    A UTF-8 byte order mark (what spreadsheets write) is dropped.
-
-    Parameters
-    ----------
-    path : path-like
-        The file, for messages.
-    raw : bytes
-        Its content.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    ExoIlcInputError
-        Empty, binary (NUL, non-UTF-8, control characters), or truncated (the last line lacks
-        its newline).
-    """
-    if raw.startswith(b"\xef\xbb\xbf"):
-        raw = raw[3:]
-    if not raw:
-        raise ExoIlcInputError(f"{path}: empty file")
-    nul = raw.find(b"\0")
-    if nul >= 0:
-        raise ExoIlcInputError(f"{path}: binary data (NUL byte at offset {nul}), not a text table")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ExoIlcInputError(
-            f"{path}: binary data (not UTF-8 text at offset {exc.start}), not a text table"
-        ) from None
-    bad = re.search(r"[\x01-\x08\x0b\x0c\x0e-\x1f\x7f]", text)
-    if bad:
-        raise ExoIlcInputError(
-            f"{path}: binary data (control character {bad.group()!r} at offset {bad.start()})"
-        )
-    if not text.endswith("\n"):
-        raise ExoIlcInputError(
-            f"{path}: the last line does not end with a newline (truncated file?)"
-        )
-    return text
 
 
 def _strip_trailing(lines: list) -> list:
@@ -253,26 +208,31 @@ def _check_ascending(table: Table, name: str = "t") -> None:
         )
 
 
-def read_text_table(path, max_bytes: int = MAX_TABLE_BYTES) -> str:
-    """The text of a table file, refusing what is not a complete text file.
+def _spans(columns) -> str:
+    """``t, q1..q7``: the columns with every run of numbered ones shortened."""
+    out, i = [], 0
+    while i < len(columns):
+        m = re.fullmatch(r"(.*?)(\d+)", columns[i])
+        j = i
+        while m and j + 1 < len(columns) and columns[j + 1] == f"{m[1]}{int(m[2]) + j + 1 - i}":
+            j += 1
+        out.append(columns[i] if j < i + 2 else f"{columns[i]}..{columns[j]}")
+        if j == i + 1:
+            out.append(columns[j])
+        i = j + 1
+    return ", ".join(out)
 
-    Parameters
-    ----------
-    path : path-like
-    max_bytes : int
-        Size limit; larger files are refused before they are read.
 
-    Returns
-    -------
-    str
-        As :func:`table_text` gives it.
-
-    Raises
-    ------
-    ExoIlcInputError
-        Missing, over the size limit, or what :func:`table_text` refuses.
-    """
-    return table_text(path, _read_limited(path, max_bytes))
+def _allowed(required, optional, aliases: Mapping) -> str:
+    """The columns a header may have, for the message refusing another one."""
+    every = [*required, *optional]
+    text = ",".join(every) if len(every) <= 16 and not aliases else _spans(every)
+    by_name = [alias for alias, num in aliases.items() if num in required]
+    if by_name:
+        text += f"; or by joint instead of by number: {', '.join(by_name)}"
+        if optional:
+            text += " and likewise for the other signals"
+    return text
 
 
 def read_csv_table(
@@ -282,6 +242,7 @@ def read_csv_table(
     max_bytes: int = MAX_TABLE_BYTES,
     text: str | None = None,
     headerless: bool = False,
+    aliases: Mapping | None = None,
 ) -> Table:
     """Read a comma-separated table with a header line of column names.
 
@@ -304,11 +265,16 @@ def read_csv_table(
     headerless : bool
         Also accept a file without a header whose lines hold exactly the ``required``
         columns, in that order (the first line is then numbers, not names).
+    aliases : mapping of str to str, optional
+        Other names a header may give a column: alias -> the name in ``required`` or
+        ``optional`` (:func:`joint_aliases`). Both names of one column is an error.
 
     Returns
     -------
     Table
+        Its :attr:`Table.aliases` say which columns the file named by an alias.
     """
+    aliases = dict(aliases or {})
     if text is None:
         text = read_text_table(path, max_bytes)
     lines = text.split("\n")[:-1]
@@ -316,35 +282,49 @@ def read_csv_table(
     k = 0
     while k < len(lines) and lines[k].lstrip().startswith("#"):
         k += 1
-    if k == len(lines):
+    if k == len(lines) or (headerless and not _strip_trailing(lines[k:])):
+        if headerless:
+            raise ExoIlcInputError(f"{path}: no data rows (expected columns {_spans(required)})")
         raise ExoIlcInputError(f"{path}: no header line (expected {','.join(required)})")
     fields = lines[k].split(",")
     if headerless and _is_numbers(fields):
         if len(fields) != len(required):
             raise ExoIlcInputError(
-                f"{path}: line {k + 1}: {len(fields)} numbers and no header line; a file "
-                f"without a header has exactly the columns {','.join(required)}"
+                f"{path}: line {k + 1}: no header line, so expected columns "
+                f"{_spans(required)}, got {len(fields)} columns"
             )
         columns = tuple(required)
         data = _parse_rows(path, lines[k:], k + 1, columns, lambda ln: ln.split(","))
         return _checked(Table(columns, data, k + 1, str(path)))
     columns = tuple(c.strip() for c in fields)
+    numbered = tuple(aliases.get(c, c) for c in columns)
     allowed = set(required) | set(optional)
-    for c in columns:
-        if c not in allowed:
-            known = ",".join([*required, *optional])
-            raise ExoIlcInputError(f"{path}: line {k + 1}: unknown column {c!r} (allowed: {known})")
-    dup = sorted({c for c in columns if columns.count(c) > 1})
-    if dup:
-        raise ExoIlcInputError(f"{path}: line {k + 1}: column {dup[0]!r} appears twice")
-    missing = [c for c in required if c not in columns]
+    for c, num in zip(columns, numbered, strict=True):
+        if num not in allowed:
+            raise ExoIlcInputError(
+                f"{path}: line {k + 1}: unknown column {c!r} "
+                f"(allowed: {_allowed(required, optional, aliases)})"
+            )
+    for i, num in enumerate(numbered):
+        first = numbered.index(num)
+        if first != i and columns[first] == columns[i]:
+            raise ExoIlcInputError(f"{path}: line {k + 1}: column {columns[i]!r} appears twice")
+        if first != i:
+            raise ExoIlcInputError(
+                f"{path}: line {k + 1}: columns {columns[first]!r} and {columns[i]!r} are the "
+                f"same column {num!r}"
+            )
+    missing = [c for c in required if c not in numbered]
     if missing:
+        other = [alias for alias, num in aliases.items() if num == missing[0]]
         raise ExoIlcInputError(
-            f"{path}: line {k + 1}: missing column {missing[0]!r} (the header has "
-            f"{','.join(columns)}; required: {','.join(required)})"
+            f"{path}: line {k + 1}: missing column {missing[0]!r}"
+            + "".join(f" (or {alias!r})" for alias in other[:1])
+            + f" (the header has {','.join(columns)}; required: {_spans(required)})"
         )
+    names = {num: c for c, num in zip(columns, numbered, strict=True) if c != num}
     data = _parse_rows(path, lines[k + 1 :], k + 2, columns, lambda ln: ln.split(","))
-    return _checked(Table(columns, data, k + 2, str(path)))
+    return _checked(Table(columns, data, k + 2, str(path), names))
 
 
 def _checked(table: Table) -> Table:
@@ -424,18 +404,32 @@ def read_opensim(path, max_bytes: int = MAX_TABLE_BYTES) -> tuple[Table, bool]:
     return table, unit == "yes"
 
 
-def _opensim_columns(path, table: Table, columns) -> list[tuple[str, float]]:
-    names = [c for c in table.columns if c != "t"]
+def _opensim_columns(path, table: Table, columns, joints) -> list[tuple[str, float]]:
+    n, names = joint_spec(joints)
+    coords = [c for c in table.columns if c != "t"]
     if columns is None:
-        if all(f"q{j}" in names for j in (1, 2, 3)):
-            return [("q1", 1.0), ("q2", 1.0), ("q3", 1.0)]
-        if len(names) == 3:
-            return [(c, 1.0) for c in names]
+        named = None if names is None else [f"q_{name}" for name in names]
+        for candidate in (joint_columns("q", n), named, names):
+            if candidate and all(c in coords for c in candidate):
+                return [(c, 1.0) for c in candidate]
+        if len(coords) == n:
+            return [(c, 1.0) for c in coords]
+        listed = f"{', '.join(coords[:8])}{', ...' if len(coords) > 8 else ''}"
+        if n == PAPER_JOINTS and names is None:
+            order = "the three joints' columns in order q1 (abduction), q2 (flexion), q3 (elbow)"
+            example = "-arm_add_r,arm_flex_r,elbow_flex_r"
+        else:
+            joint_list = ", ".join(names) if names else f"q1..q{n}"
+            order = f"the {n} joints' columns in the order of the arm's joints ({joint_list})"
+            example = ",".join(["-" + coords[0], *coords[1:n]]) if coords else "-a,b,c"
         raise ExoIlcInputError(
-            f"{path}: {len(names)} coordinate columns ({', '.join(names[:8])}"
-            f"{', ...' if len(names) > 8 else ''}); name the three joints' columns in order "
-            "q1 (abduction), q2 (flexion), q3 (elbow), e.g. --columns=-arm_add_r,arm_flex_r,"
-            "elbow_flex_r (a leading '-' flips the sign)"
+            f"{path}: {len(coords)} coordinate columns ({listed}); name {order}, e.g. "
+            f"--columns={example} (a leading '-' flips the sign)"
+        )
+    if len(columns) != n:
+        count = "three" if n == PAPER_JOINTS else str(n)
+        raise ExoIlcInputError(
+            f"--columns: expected {count} names (one per joint of the arm), got {len(columns)}"
         )
     out = []
     for c in columns:
@@ -443,10 +437,10 @@ def _opensim_columns(path, table: Table, columns) -> list[tuple[str, float]]:
         name = c[1:] if c[:1] in "+-" else c
         if not name or name[0] in "+-":
             raise ExoIlcInputError(f"--columns: {c!r} is not a column name with one optional sign")
-        if name not in names:
+        if name not in coords:
             raise ExoIlcInputError(
-                f"{path}: no column {name!r} (has {', '.join(names[:12])}"
-                f"{', ...' if len(names) > 12 else ''})"
+                f"{path}: no column {name!r} (has {', '.join(coords[:12])}"
+                f"{', ...' if len(coords) > 12 else ''})"
             )
         if any(name == other for other, _ in out):
             raise ExoIlcInputError(f"--columns: column {name!r} is named for two joints")
@@ -454,37 +448,39 @@ def _opensim_columns(path, table: Table, columns) -> list[tuple[str, float]]:
     return out
 
 
-def read_reference_file(path, columns=None, max_bytes: int = MAX_TABLE_BYTES):
-    """A reference motion q_d(t) of three joints from a CSV or an OpenSim file.
+def read_reference_file(path, columns=None, max_bytes: int = MAX_TABLE_BYTES, joints=None):
+    """A reference motion q_d(t) of the arm's joints from a CSV or an OpenSim file.
 
-    * ``.csv``: header ``t,q1,q2,q3`` (s, rad), nothing else; or the same four columns
-      without a header line.
+    * ``.csv``: header ``t`` and one position column per joint, ``q1..qN`` or
+      ``q_<joint>`` (s, rad), nothing else; or ``t, q1..qN`` without a header line.
     * ``.mot`` / ``.sto``: OpenSim; ``inDegrees=yes`` converts to rad. Columns are mapped to
-      the joints by ``columns`` (three names in the order q1, q2, q3, a leading ``-`` flips
-      the sign); default: columns named ``q1, q2, q3`` if present, else the file's coordinate
-      columns if there are exactly three, else an error that lists them.
+      the joints by ``columns`` (N names in the order of q, a leading ``-`` flips the sign);
+      default: the columns ``q1..qN`` if present, else ``q_<joint>``, else columns named like
+      the arm's joints, else the file's coordinate columns if there are exactly N, else an
+      error that lists them.
 
     Parameters
     ----------
     path : path-like
-    columns : sequence of three str, optional
-        For OpenSim files only.
+    columns : sequence of str, optional
+        For OpenSim files only: one per joint.
     max_bytes : int
+    joints : None, int or sequence of str
+        The arm's joints (:func:`joint_spec`); default the paper's three, numbered.
 
     Returns
     -------
     t : (N,) array
         As in the file (s).
-    q : (N, 3) array
-        rad.
+    q : (N, n) array
+        rad, one column per joint in the order of q.
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    numbered = joint_columns("q", joints)
     if suffix in (".mot", ".sto"):
         table, in_degrees = read_opensim(path, max_bytes)
-        if columns is not None and len(columns) != 3:
-            raise ExoIlcInputError(f"--columns: expected three names, got {len(columns)}")
-        mapping = _opensim_columns(path, table, columns)
+        mapping = _opensim_columns(path, table, columns, joints)
         q = np.stack([sign * table.column(name) for name, sign in mapping], axis=1)
         if in_degrees:
             q = np.deg2rad(q)
@@ -493,16 +489,25 @@ def read_reference_file(path, columns=None, max_bytes: int = MAX_TABLE_BYTES):
         raise ExoIlcInputError(f"{path}: --columns applies to OpenSim .mot/.sto files only")
     if suffix != ".csv":
         raise ExoIlcInputError(f"{path}: a reference is a .csv, .mot or .sto file")
-    table = read_csv_table(path, ("t", "q1", "q2", "q3"), (), max_bytes, headerless=True)
-    return table.column("t").copy(), table.data[:, 1:4].copy()
+    table = read_csv_table(
+        path,
+        ("t", *numbered),
+        (),
+        max_bytes,
+        headerless=True,
+        aliases=joint_aliases(("q",), joints),
+    )
+    return table.column("t").copy(), np.stack([table.column(c) for c in numbered], axis=1)
 
 
-def read_trial_csv(path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = None) -> Table:
-    """A recorded trial: columns ``t,q1,q2,q3`` and optionally ``qd*, qdd*, tau*, u*``.
+def read_trial_csv(
+    path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = None, joints=None
+) -> Table:
+    """A recorded trial: ``t`` and ``q`` per joint, optionally ``qd, qdd, tau, u`` per joint.
 
-    A file without a header line holds exactly ``t,q1,q2,q3``.
-
-    Optional signals come in complete groups (``qd1,qd2,qd3`` or none of them).
+    A joint's column is numbered (``q1..qN``) or named by the joint (``q_<joint>``). A file
+    without a header line holds exactly ``t, q1..qN``. Optional signals come in complete
+    groups (``qd1..qdN`` or none of them).
 
     Parameters
     ----------
@@ -510,20 +515,28 @@ def read_trial_csv(path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = No
     max_bytes : int
     text : str, optional
         The file's text when already read.
+    joints : None, int or sequence of str
+        The arm's joints (:func:`joint_spec`); default the paper's three, numbered.
 
     Returns
     -------
     Table
-        Time ascending, every value finite.
+        Time ascending, every value finite; :meth:`Table.column` takes the numbered names.
     """
+    required, optional = trial_columns(joints)
+    aliases = joint_aliases(("q", *TRIAL_SIGNALS), joints)
     table = read_csv_table(
-        path, TRIAL_REQUIRED, TRIAL_OPTIONAL, max_bytes, text=text, headerless=True
+        path, required, optional, max_bytes, text=text, headerless=True, aliases=aliases
     )
-    for prefix in ("qd", "qdd", "tau", "u"):
-        have = [table.has(f"{prefix}{j}") for j in (1, 2, 3)]
-        if any(have) and not all(have):
-            missing = next(f"{prefix}{j}" for j in (1, 2, 3) if not table.has(f"{prefix}{j}"))
-            raise ExoIlcInputError(f"{path}: has some {prefix}* columns but not {missing!r}")
+    for prefix in TRIAL_SIGNALS:
+        group = joint_columns(prefix, joints)
+        missing = [c for c in group if not table.has(c)]
+        if missing and len(missing) < len(group):
+            alias = next((a for a, num in aliases.items() if num == missing[0]), None)
+            raise ExoIlcInputError(
+                f"{path}: has some {prefix}* columns but not {missing[0]!r}"
+                + (f" (or {alias!r})" if alias else "")
+            )
     return table
 
 

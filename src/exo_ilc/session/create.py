@@ -17,20 +17,47 @@ import numpy as np
 
 from exo_ilc.control.registry import check_params
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import atomic_write_bytes, csv_bytes
+from exo_ilc.io import atomic_write_bytes
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
 from exo_ilc.session.formats import (
-    REFERENCE_COLUMNS,
-    N,
     feedforward_bytes,
+    reference_bytes,
     sha256_hex,
     utc_now,
 )
 from exo_ilc.session.ingest import SessionLimits, check_reference_limits
 from exo_ilc.session.store import FORMAT, SessionStore
 
-__all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf"]
+__all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf", "session_scenario"]
+
+
+def session_scenario(config=None, urdf=None):
+    """The scenario of a session: the config's (or the paper's), for the session's arm.
+
+    Parameters
+    ----------
+    config : path-like, optional
+        Scenario TOML.
+    urdf : path-like, optional
+        The session's URDF when it is not the scenario's arm: the scenario is then loaded for
+        this arm (``[arm] urdf``: its joints, the defaults for them), unless its joints are
+        the scenario's already.
+
+    Returns
+    -------
+    Scenario
+    """
+    from exo_ilc.config.joints import arm_joint_names
+    from exo_ilc.scenario import load_scenario
+
+    scenario = load_scenario(config)
+    if urdf is None:
+        return scenario
+    urdf = Path(urdf).resolve()
+    if arm_joint_names({"urdf": str(urdf)}, Path) == scenario.joint_names:
+        return scenario
+    return load_scenario(config, {"urdf": str(urdf)})
 
 
 def copy_urdf(src: Path, folder: Path) -> Path:
@@ -81,7 +108,7 @@ class SessionPlan:
     ref_raw : bytes
         Its content.
     columns : list of str or None
-        OpenSim columns for q1..q3.
+        OpenSim columns for q1..qN.
     dt : float or None
         The resampling asked for.
     urdf : Path or None
@@ -91,7 +118,8 @@ class SessionPlan:
     config_raw : bytes or None
         The config file's content.
     scenario : Scenario
-        The scenario the gains come from.
+        The scenario the gains come from, for the session's arm (:func:`session_scenario`):
+        its joints are the session's.
     law : str
         The law's name.
     params : dict
@@ -144,7 +172,7 @@ def plan_session(
     body_mass, height, sex : optional
         The anthropometric arm instead.
     columns : sequence of str, optional
-        OpenSim columns for q1..q3.
+        OpenSim columns for q1..qN (one per joint of the arm).
     dt : float, optional
         Resample the reference.
     limits : SessionLimits, optional
@@ -154,8 +182,6 @@ def plan_session(
     -------
     SessionPlan
     """
-    from exo_ilc.scenario import load_scenario
-
     limits = limits or SessionLimits()
     if urdf is not None and (body_mass is not None or height is not None or sex):
         raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
@@ -169,7 +195,9 @@ def plan_session(
             raise ExoIlcInputError(f"{root}: a session already exists there")
         if entries and ".lock" not in entries:
             raise ExoIlcInputError(f"{root}: exists and is not empty")
-    scenario = load_scenario(config)
+    if urdf is not None and not Path(urdf).is_file():
+        raise ExoIlcInputError(f"--urdf: file not found: {str(urdf)!r}")
+    scenario = session_scenario(config, urdf)
     user_law = None
     config_raw = None
     if config is not None:
@@ -177,9 +205,11 @@ def plan_session(
         user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
     name = law or user_law or DEFAULT_LAW
     params = scenario.law_params if name == scenario.law_name else {}
-    check_params(name, params, N, "law.params")
+    check_params(name, params, scenario.n_joints, "law.params")
     ref_path = Path(reference)
-    ref = Reference.from_file(ref_path, columns, dt, "--dt", limits.max_file_bytes)
+    ref = Reference.from_file(
+        ref_path, columns, dt, "--dt", limits.max_file_bytes, joints=scenario.joint_names
+    )
     ref_raw = ref_path.read_bytes()
     arm_cfg = scenario.config["arm"]
     anthropometric = body_mass is not None or height is not None or bool(sex)
@@ -202,6 +232,7 @@ def plan_session(
             arm_cfg["height"] if height is None else height,
             sex=sex,
             table=table,
+            joints=scenario.n_joints,
         )
     return SessionPlan(
         ref,
@@ -257,8 +288,11 @@ def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPl
         from exo_ilc.dynamics.rigid_body import ArmModel
 
         model = ArmModel.load(urdf_file)
-        if model.nq != N:
-            raise ExoIlcInputError(f"{plan.urdf}: the arm needs {N} joints, has {model.nq}")
+        n = plan.scenario.n_joints
+        if model.nq != n:
+            raise ExoIlcInputError(
+                f"{plan.urdf or arm_source}: the scenario's arm has {n} joints, this one {model.nq}"
+            )
         check_reference_limits(plan.ref_path, ref, model)
         ref_sha = sha256_hex(plan.ref_raw)
         ref_input = f"inputs/reference-{ref_sha[:16]}{plan.ref_path.suffix.lower()}"
@@ -268,8 +302,7 @@ def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPl
             config_sha = sha256_hex(plan.config_raw)
             config_input = f"inputs/config-{config_sha[:16]}.toml"
             atomic_write_bytes(root / config_input, plan.config_raw)
-        ref_table = np.column_stack([ref.t, ref.q, ref.qd, ref.qdd])
-        ref_bytes = csv_bytes(REFERENCE_COLUMNS, ref_table)
+        ref_bytes = reference_bytes(ref)
         atomic_write_bytes(store.reference_path, ref_bytes)
         effort = plan.scenario.config["nonlinear"].get("effort_limit") or []
         meta = {
@@ -292,6 +325,7 @@ def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPl
                 "urdf": "arm/arm.urdf",
                 "source": arm_source,
                 "sha256": sha256_hex(urdf_file.read_bytes()),
+                "joints": list(model.joint_names),
             },
             "effort_limit": list(map(float, effort)) or model.effort_limit.tolist(),
             "limits": asdict(plan.limits),

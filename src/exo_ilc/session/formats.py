@@ -1,6 +1,10 @@
 """The session's file formats: feedforward CSV, reference CSV, content hashes.
 
-What ``next_feedforward.csv`` holds is described in :mod:`exo_ilc.session.session`.
+What ``next_feedforward.csv`` holds is described in :mod:`exo_ilc.session.session`. Both files
+have one column per joint of the session's arm, numbered: ``u_ff1..u_ffN``, ``tau_ff1..tau_ffN``
+(``t,u_ff1,u_ff2,u_ff3,tau_ff1,tau_ff2,tau_ff3`` for the paper's arm), so that an
+exoskeleton's controller reads a fixed layout whatever the joints are called; the readers also
+take the joint-named form (``u_ff_<joint>``) when given the joints' names.
 """
 
 from __future__ import annotations
@@ -13,30 +17,68 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.io import csv_bytes, read_csv_table, table_text
+from exo_ilc.io import (
+    PAPER_JOINTS,
+    csv_bytes,
+    joint_aliases,
+    joint_columns,
+    read_csv_table,
+    table_text,
+)
+from exo_ilc.reference import Reference
 
 __all__ = [
     "N",
     "FEEDFORWARD_COLUMNS",
     "REFERENCE_COLUMNS",
+    "feedforward_columns",
+    "reference_columns",
     "Feedforward",
     "read_feedforward",
     "feedforward_bytes",
+    "reference_bytes",
+    "read_session_reference",
     "sha256_hex",
     "utc_now",
 ]
 
-#: Number of joints of a session's arm.
-N = 3
-#: Columns of ``next_feedforward.csv`` (and of every ``feedforward/ff_*.csv``), exactly.
-FEEDFORWARD_COLUMNS = ("t", "u_ff1", "u_ff2", "u_ff3", "tau_ff1", "tau_ff2", "tau_ff3")
-#: Columns of ``DIR/reference.csv``: the session's reference with its derivatives.
-REFERENCE_COLUMNS = (
-    "t",
-    *(f"q{j}" for j in (1, 2, 3)),
-    *(f"qd{j}" for j in (1, 2, 3)),
-    *(f"qdd{j}" for j in (1, 2, 3)),
-)
+#: Number of joints of the paper's arm, the default of every function here (a session's own
+#: is its arm's: ``len(session.model.joint_names)``).
+N = PAPER_JOINTS
+
+
+def feedforward_columns(joints=N) -> tuple[str, ...]:
+    """Columns of a feedforward CSV: ``t, u_ff1..u_ffN, tau_ff1..tau_ffN``.
+
+    Parameters
+    ----------
+    joints : int or sequence of str
+        The arm's joints, their number or names (:func:`exo_ilc.io.joint_spec`).
+
+    Examples
+    --------
+    >>> feedforward_columns(2)
+    ('t', 'u_ff1', 'u_ff2', 'tau_ff1', 'tau_ff2')
+    """
+    return ("t", *joint_columns("u_ff", joints), *joint_columns("tau_ff", joints))
+
+
+def reference_columns(joints=N) -> tuple[str, ...]:
+    """Columns of a session's ``reference.csv``: ``t, q1..qN, qd1..qdN, qdd1..qddN``.
+
+    Parameters
+    ----------
+    joints : int or sequence of str
+        The arm's joints, their number or names (:func:`exo_ilc.io.joint_spec`).
+    """
+    return ("t", *(c for p in ("q", "qd", "qdd") for c in joint_columns(p, joints)))
+
+
+#: Columns of ``next_feedforward.csv`` (and of every ``feedforward/ff_*.csv``) of the paper's
+#: arm, exactly (:func:`feedforward_columns` for another number of joints).
+FEEDFORWARD_COLUMNS = feedforward_columns(N)
+#: Columns of ``DIR/reference.csv`` of the paper's arm: the reference with its derivatives.
+REFERENCE_COLUMNS = reference_columns(N)
 
 
 @dataclass(frozen=True)
@@ -47,9 +89,9 @@ class Feedforward:
     ----------
     t : (N,) array
         s.
-    u_ff : (N, 3) array
-        rad/s^2.
-    tau_ff : (N, 3) array
+    u_ff : (N, n) array
+        rad/s^2, one column per joint.
+    tau_ff : (N, n) array
         N m.
     name : str
         Session-relative file it came from.
@@ -78,17 +120,24 @@ def utc_now() -> str:
 
 
 def feedforward_bytes(t, u_ff, tau_ff) -> bytes:
-    """A feedforward CSV's bytes (:data:`FEEDFORWARD_COLUMNS`).
+    """A feedforward CSV's bytes (:func:`feedforward_columns` of u_ff's number of columns).
 
     Parameters
     ----------
     t, u_ff, tau_ff : arrays
         The grid (s), u_ff (rad/s^2) and tau_ff (N m), shaped as :class:`Feedforward`'s.
     """
-    return csv_bytes(FEEDFORWARD_COLUMNS, np.column_stack([t, u_ff, tau_ff]))
+    u_ff, tau_ff = (np.asarray(x, float).reshape(len(t), -1) for x in (u_ff, tau_ff))
+    if u_ff.shape != tau_ff.shape:
+        raise ValueError(f"feedforward_bytes: u_ff {u_ff.shape} and tau_ff {tau_ff.shape}")
+    return csv_bytes(feedforward_columns(u_ff.shape[1]), np.column_stack([t, u_ff, tau_ff]))
 
 
-def read_feedforward(path: str | os.PathLike, raw: bytes | None = None) -> Feedforward:
+def _columns_of(table, names) -> np.ndarray:
+    return np.stack([table.column(c) for c in names], axis=1)
+
+
+def read_feedforward(path: str | os.PathLike, raw: bytes | None = None, joints=N) -> Feedforward:
     """Read a feedforward CSV (``next_feedforward.csv`` or ``feedforward/ff_*.csv``).
 
     Parameters
@@ -96,12 +145,51 @@ def read_feedforward(path: str | os.PathLike, raw: bytes | None = None) -> Feedf
     path : path-like
     raw : bytes, optional
         The file's content when already read (and checked); ``path`` then only names it.
+    joints : int or sequence of str
+        The session's joints, their number or names (names also accept ``u_ff_<joint>``).
 
     Returns
     -------
     Feedforward
     """
     text = None if raw is None else table_text(path, raw)
-    table = read_csv_table(path, FEEDFORWARD_COLUMNS, text=text)
-    d = table.data
-    return Feedforward(d[:, 0].copy(), d[:, 1:4].copy(), d[:, 4:7].copy(), Path(path).name)
+    aliases = joint_aliases(("u_ff", "tau_ff"), joints)
+    table = read_csv_table(path, feedforward_columns(joints), text=text, aliases=aliases)
+    return Feedforward(
+        table.column("t").copy(),
+        _columns_of(table, joint_columns("u_ff", joints)),
+        _columns_of(table, joint_columns("tau_ff", joints)),
+        Path(path).name,
+    )
+
+
+def reference_bytes(ref: Reference) -> bytes:
+    """A session's ``reference.csv`` bytes: :func:`reference_columns` of the reference's joints.
+
+    Parameters
+    ----------
+    ref : Reference
+    """
+    return csv_bytes(reference_columns(ref.n), np.column_stack([ref.t, ref.q, ref.qd, ref.qdd]))
+
+
+def read_session_reference(path, raw: bytes | None = None, joints=N) -> Reference:
+    """Read a session's ``reference.csv`` (:func:`reference_columns`).
+
+    Parameters
+    ----------
+    path : path-like
+    raw : bytes, optional
+        The file's content when already read (and checked); ``path`` then only names it.
+    joints : int or sequence of str
+        The session's joints, their number or names.
+
+    Returns
+    -------
+    Reference
+        Named ``session``.
+    """
+    text = None if raw is None else table_text(path, raw)
+    table = read_csv_table(path, reference_columns(joints), text=text)
+    q, qd, qdd = (_columns_of(table, joint_columns(p, joints)) for p in ("q", "qd", "qdd"))
+    return Reference(table.column("t"), q, qd, qdd, name="session")

@@ -18,7 +18,6 @@ from exo_ilc.dynamics.rigid_body import inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import MAX_TABLE_BYTES
 from exo_ilc.reference import Reference
-from exo_ilc.session.formats import N
 
 __all__ = [
     "SessionLimits",
@@ -112,7 +111,12 @@ def check_reference_limits(path, ref: Reference, model) -> None:
         The session's arm.
     """
     lo, hi = model.model.lowerPositionLimit, model.model.upperPositionLimit
-    for j in range(N):
+    if ref.n != model.nq:
+        raise ExoIlcInputError(
+            f"{path}: {ref.n} joint columns, the arm has {model.nq} joints "
+            f"({', '.join(model.joint_names)})"
+        )
+    for j in range(ref.n):
         bad = np.flatnonzero((ref.q[:, j] < lo[j]) | (ref.q[:, j] > hi[j]))
         if bad.size:
             i = int(bad[0])
@@ -138,13 +142,14 @@ def check_positions(table, model, limits: SessionLimits, ref: Reference) -> None
     lo, hi = lo0 - limits.position_margin, hi0 + limits.position_margin
     t = table.column("t")
     inside = (t >= -0.5 * ref.dt) & (t <= ref.duration + 0.5 * ref.dt)
-    for j in range(N):
+    for j in range(model.nq):
         q = table.column(f"q{j + 1}")
         bad = np.flatnonzero(inside & ((q < lo[j]) | (q > hi[j])))
         if bad.size:
             i = int(bad[0])
             raise ExoIlcInputError(
-                f"{table.source}: line {table.line_of(i)} (t = {t[i]:.6g} s), column q{j + 1}: "
+                f"{table.source}: line {table.line_of(i)} (t = {t[i]:.6g} s), column "
+                f"{table.label(f'q{j + 1}')}: "
                 f"{q[i]:.6g} rad is outside the joint's limits [{lo0[j]:.4g}, {hi0[j]:.4g}] rad "
                 f"+ {limits.position_margin:g} rad"
             )
@@ -166,21 +171,22 @@ def check_trial_values(table, limits: SessionLimits, effort_limit) -> None:
     table : Table
         The trial.
     limits : SessionLimits
-    effort_limit : (3,) array
-        The session's effort limits (N m).
+    effort_limit : (n,) array
+        The session's effort limits (N m), one per joint.
     """
     effort = np.asarray(effort_limit, float)
+    n = effort.size
     bounds = {
-        "qd": (np.full(N, limits.max_speed), "rad/s", "max_speed"),
-        "qdd": (np.full(N, limits.max_acceleration), "rad/s^2", "max_acceleration"),
-        "u": (np.full(N, limits.max_acceleration), "rad/s^2", "max_acceleration"),
+        "qd": (np.full(n, limits.max_speed), "rad/s", "max_speed"),
+        "qdd": (np.full(n, limits.max_acceleration), "rad/s^2", "max_acceleration"),
+        "u": (np.full(n, limits.max_acceleration), "rad/s^2", "max_acceleration"),
         "tau": (limits.torque_factor * effort, "N m", f"{limits.torque_factor:g} x effort limit"),
     }
     for prefix, (bound, unit, why) in bounds.items():
-        for j in range(N):
-            name = f"{prefix}{j + 1}"
-            if not table.has(name):
+        for j in range(n):
+            if not table.has(f"{prefix}{j + 1}"):
                 continue
+            name = table.label(f"{prefix}{j + 1}")
             x = table.column(name)
             over = np.flatnonzero(np.abs(x) > bound[j])
             if over.size:
@@ -210,7 +216,7 @@ def on_grid(table, ref: Reference, limits: SessionLimits):
 
     Returns
     -------
-    signals : dict of str to (N, 3) array
+    signals : dict of str to (N, n) array
         ``q`` and whichever of ``qd, qdd, tau, u`` the trial has.
     how : str
         On the grid, interpolated or resampled.
@@ -242,7 +248,7 @@ def on_grid(table, ref: Reference, limits: SessionLimits):
                 f"({limits.max_gap_samples * dt:.6g} s)"
             )
     groups = {
-        s: [table.columns.index(f"{s}{j}") for j in (1, 2, 3)]
+        s: [table.index(f"{s}{j}") for j in range(1, ref.n + 1)]
         for s in _SIGNALS
         if table.has(f"{s}1")
     }
@@ -256,7 +262,7 @@ def on_grid(table, ref: Reference, limits: SessionLimits):
     if same_rate:
         for s, cols in groups.items():
             block = table.data[lo:hi][:, cols]
-            out[s] = np.column_stack([np.interp(ref.t, tw, block[:, j]) for j in range(N)])
+            out[s] = np.column_stack([np.interp(ref.t, tw, block[:, j]) for j in range(ref.n)])
         return out, f"interpolated linearly onto the reference grid (median step {median:.6g} s)"
     from scipy.interpolate import make_interp_spline
 
@@ -275,12 +281,12 @@ def computed_torque(model, q, qd, u) -> np.ndarray:
     ----------
     model : ArmModel
         The session's arm.
-    q, qd, u : (N, 3) arrays
+    q, qd, u : (N, n) arrays
         Positions (rad), velocities (rad/s) and the outer-loop input (rad/s^2).
 
     Returns
     -------
-    (N, 3) array
+    (N, n) array
         N m.
     """
     return inverse_dynamics_along(model, q, qd, np.asarray(u, float))
@@ -291,9 +297,9 @@ def torque_violation(tau: np.ndarray, effort_limit) -> str | None:
 
     Parameters
     ----------
-    tau : (N, 3) array
+    tau : (N, n) array
         N m.
-    effort_limit : (3,) array
+    effort_limit : (n,) array
         N m.
     """
     effort = np.asarray(effort_limit, float)
@@ -343,7 +349,7 @@ def trial_data(table, ref: Reference, u_ff, feedback, model, limits, how=None) -
         The trial.
     ref : Reference
         The session's reference.
-    u_ff : (N, 3) array
+    u_ff : (N, n) array
         The feedforward the trial ran (rad/s^2).
     feedback : PDFeedback
         The exoskeleton's PD gains.

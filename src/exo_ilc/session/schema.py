@@ -2,7 +2,8 @@
 
 Every name these files hold is a session-relative name (:func:`check_name`): a record edited
 to name ``/etc/passwd`` or ``../x`` is refused, never read. A damaged file (a string where a
-number belongs, a missing key) is one line naming the file and the key.
+number belongs, a missing key, a list of errors of another length than the arm's joints) is one
+line naming the file and the key.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import re
 
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["FORMAT", "check_name", "check_record", "check_meta"]
+__all__ = ["FORMAT", "check_name", "check_record", "check_meta", "meta_joints"]
 
 #: Format tag of ``session.json``.
 FORMAT = "exo-ilc session 1"
@@ -51,10 +52,10 @@ def check_name(where, key: str, name) -> str:
     return name
 
 
-def _number_list(value, n: int) -> bool:
+def _number_list(value) -> bool:
     return (
         isinstance(value, list)
-        and len(value) == n
+        and len(value) >= 1
         and all(
             isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
             for x in value
@@ -69,7 +70,7 @@ _KINDS = {
     "str?": (lambda v: v is None or isinstance(v, str), "a string or null"),
     "hex": (lambda v: isinstance(v, str) and bool(_HEX.match(v)), "a sha256 (64 hex digits)"),
     "ff": (lambda v: isinstance(v, str) and bool(_FEEDFORWARD.match(v)), "feedforward/ff_K.csv"),
-    "errors": (lambda v: _number_list(v, 3), "a list of 3 finite numbers >= 0"),
+    "errors": (_number_list, "a list of finite numbers >= 0, one per joint"),
     "list": (lambda v: isinstance(v, list), "a list"),
     "dict": (lambda v: isinstance(v, dict), "an object"),
     "number": (
@@ -92,6 +93,9 @@ _RECORD_KEYS = {
     "next_feedforward": "ff",
     "next_source": "str",
 }
+
+#: The keys of a record holding one number per joint.
+_PER_JOINT = ("max_abs_error", "rms_error", "peak_torque")
 
 _META_KEYS = {
     "law": "str",
@@ -118,7 +122,35 @@ def _check_keys(path, obj, keys: dict, what: str) -> None:
             )
 
 
-def check_record(path, record, k: int) -> dict:
+def _check_lengths(path, obj, keys, n, what: str) -> None:
+    """Every list of ``keys`` holds ``n`` numbers (or, ``n`` None, as many as the first)."""
+    for key in keys:
+        want = len(obj[keys[0]]) if n is None else n
+        if len(obj[key]) != want:
+            raise ExoIlcInputError(
+                f"{path}: damaged {what}: key {key!r} has {len(obj[key])} entries, the arm "
+                f"{want} joints"
+            )
+
+
+def meta_joints(meta: dict) -> int:
+    """The number of joints of a checked ``session.json``'s arm.
+
+    Parameters
+    ----------
+    meta : dict
+        From :func:`check_meta`.
+
+    Returns
+    -------
+    int
+        ``len(meta["arm"]["joints"])``; 3 for a session that does not list its joints
+        (written when every session had the paper's three).
+    """
+    return len(meta["arm"].get("joints") or (None,) * 3)
+
+
+def check_record(path, record, k: int, n: int | None = None) -> dict:
     """Check one trial record key by key (types, names inside the session).
 
     Parameters
@@ -129,6 +161,9 @@ def check_record(path, record, k: int) -> dict:
         The parsed JSON.
     k : int
         The trial number its file name says.
+    n : int, optional
+        The session's number of joints (:func:`meta_joints`): every per-joint list has that
+        many entries. Default: the lists agree with each other.
 
     Returns
     -------
@@ -141,6 +176,7 @@ def check_record(path, record, k: int) -> dict:
         One line naming the file and the key.
     """
     _check_keys(path, record, _RECORD_KEYS, "record")
+    _check_lengths(path, record, _PER_JOINT, n, "record")
     if record["trial"] != k:
         raise ExoIlcInputError(
             f"{path}: damaged record: key 'trial' is {record['trial']}, the file name says {k}"
@@ -176,6 +212,14 @@ def check_meta(path, meta) -> dict:
     if meta.get("format") != FORMAT:
         raise ExoIlcInputError(f"{path}: format {meta.get('format')!r:.80}, expected {FORMAT!r}")
     _check_keys(path, meta, _META_KEYS, "session.json")
+    joints = meta["arm"].get("joints")
+    if joints is not None and not (
+        isinstance(joints, list) and joints and all(isinstance(j, str) and j for j in joints)
+    ):
+        raise ExoIlcInputError(
+            f"{path}: damaged session.json: key 'arm.joints' must be a list of joint names"
+        )
+    _check_lengths(path, meta, ("effort_limit",), meta_joints(meta), "session.json")
     check_name(path, "arm.urdf", meta["arm"].get("urdf"))
     if meta.get("config") is not None:
         check_name(path, "config", meta["config"])

@@ -94,9 +94,6 @@ _RECORD_KEYS = {
     "next_source": "str",
 }
 
-#: The keys of a record holding one number per joint.
-_PER_JOINT = ("max_abs_error", "rms_error", "peak_torque")
-
 _META_KEYS = {
     "law": "str",
     "law_params": "dict",
@@ -109,27 +106,25 @@ _META_KEYS = {
 }
 
 
-def _check_keys(path, obj, keys: dict, what: str) -> None:
+def _check_keys(path, obj, keys: dict, what: str, n: int | None = None) -> None:
+    """Every key of ``keys`` present and of its kind; a per-joint list has ``n`` entries."""
     if not isinstance(obj, dict):
         raise ExoIlcInputError(f"{path}: damaged {what}: not a JSON object")
+    first = None
     for key, kind in keys.items():
         if key not in obj:
             raise ExoIlcInputError(f"{path}: damaged {what}: key {key!r} is missing")
         ok, want = _KINDS[kind]
-        if not ok(obj[key]):
+        if kind == "errors":
+            want = want if n is None else f"a list of {n} finite numbers >= 0"
+            length = len(obj[key]) if isinstance(obj[key], list) else None
+            first = length if first is None else first
+            ok_length = length == (first if n is None else n)
+        else:
+            ok_length = True
+        if not (ok(obj[key]) and ok_length):
             raise ExoIlcInputError(
                 f"{path}: damaged {what}: key {key!r} must be {want}, got {obj[key]!r:.80}"
-            )
-
-
-def _check_lengths(path, obj, keys, n, what: str) -> None:
-    """Every list of ``keys`` holds ``n`` numbers (or, ``n`` None, as many as the first)."""
-    for key in keys:
-        want = len(obj[keys[0]]) if n is None else n
-        if len(obj[key]) != want:
-            raise ExoIlcInputError(
-                f"{path}: damaged {what}: key {key!r} has {len(obj[key])} entries, the arm "
-                f"{want} joints"
             )
 
 
@@ -150,7 +145,7 @@ def meta_joints(meta: dict) -> int:
     return len(meta["arm"].get("joints") or (None,) * 3)
 
 
-def check_record(path, record, k: int, n: int | None = None) -> dict:
+def check_record(path, record, k: int, n: int | None = 3) -> dict:
     """Check one trial record key by key (types, names inside the session).
 
     Parameters
@@ -161,9 +156,9 @@ def check_record(path, record, k: int, n: int | None = None) -> dict:
         The parsed JSON.
     k : int
         The trial number its file name says.
-    n : int, optional
-        The session's number of joints (:func:`meta_joints`): every per-joint list has that
-        many entries. Default: the lists agree with each other.
+    n : int or None
+        The session's number of joints (:func:`meta_joints`; default the paper's 3): every
+        per-joint list has that many entries. None: the lists agree with each other.
 
     Returns
     -------
@@ -175,8 +170,7 @@ def check_record(path, record, k: int, n: int | None = None) -> dict:
     ExoIlcInputError
         One line naming the file and the key.
     """
-    _check_keys(path, record, _RECORD_KEYS, "record")
-    _check_lengths(path, record, _PER_JOINT, n, "record")
+    _check_keys(path, record, _RECORD_KEYS, "record", n)
     if record["trial"] != k:
         raise ExoIlcInputError(
             f"{path}: damaged record: key 'trial' is {record['trial']}, the file name says {k}"
@@ -219,7 +213,7 @@ def check_meta(path, meta) -> dict:
         raise ExoIlcInputError(
             f"{path}: damaged session.json: key 'arm.joints' must be a list of joint names"
         )
-    _check_lengths(path, meta, ("effort_limit",), meta_joints(meta), "session.json")
+    _check_keys(path, meta, {"effort_limit": "errors"}, "session.json", meta_joints(meta))
     check_name(path, "arm.urdf", meta["arm"].get("urdf"))
     if meta.get("config") is not None:
         check_name(path, "config", meta["config"])

@@ -68,3 +68,42 @@ def test_new_in_a_symbolic_link_is_refused_naming_it(tmp_path):
     )
     assert p.returncode == 2 and "a symbolic link; give the folder it points to" in p.stderr
     assert list((tmp_path / "real").iterdir()) == []
+
+
+def _four_joint_plan(tmp_path, reference_header: str):
+    """plan_session for a four-joint URDF and a config written for it."""
+    import numpy as np
+
+    from exo_ilc.io import csv_bytes
+    from exo_ilc.session.create import plan_session
+    from tests.test_setup import _four_joint_urdf
+
+    urdf = _four_joint_urdf(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        "[reference]\nq_final = [0.5, 0.4, 0.6, 0.2]\n[feedback]\nkp = 10.0\nkv = 6.0\n"
+    )
+    t = np.linspace(0.0, 0.5, 251)
+    q = np.outer(np.sin(np.pi * t) ** 2, [0.5, 0.4, 0.6, 0.2])
+    columns = ["t", *reference_header.split(",")]
+    data = np.column_stack([t, q[:, : len(columns) - 1]])
+    (tmp_path / "ref.csv").write_bytes(csv_bytes(columns, data))
+    plan = plan_session(tmp_path / "S", tmp_path / "ref.csv", config=tmp_path / "s.toml", urdf=urdf)
+    return plan, q
+
+
+def test_a_session_of_a_four_joint_arm_reads_its_reference_by_joint_name(tmp_path):
+    import numpy as np
+
+    header = "q_shoulder_abduction,q_shoulder_flexion,q_elbow_flexion,q_wrist_radial_deviation"
+    plan, q = _four_joint_plan(tmp_path, header)
+    assert plan.scenario.n_joints == 4 and plan.reference.n == 4
+    assert plan.scenario.joint_names[-1] == "wrist_radial_deviation"
+    np.testing.assert_array_equal(plan.reference.q, q)
+    assert not (tmp_path / "S").exists()  # planning writes nothing
+
+
+def test_a_session_reference_missing_a_joint_is_one_line(tmp_path):
+    from exo_ilc.errors import ExoIlcInputError
+
+    with pytest.raises(ExoIlcInputError, match=r"ref.csv: line 1: missing column 'q4' \(or 'q_wri"):
+        _four_joint_plan(tmp_path, "q1,q2,q3")

@@ -40,9 +40,9 @@ def session_scenario(config=None, urdf=None):
     config : path-like, optional
         Scenario TOML.
     urdf : path-like, optional
-        The session's URDF when it is not the scenario's arm: the scenario is then loaded for
-        this arm (``[arm] urdf``: its joints, the defaults for them), unless its joints are
-        the scenario's already.
+        The session's URDF when it is not the scenario's arm: unless its joints are the
+        scenario's, the scenario is loaded for this arm (``[arm] urdf``: its joints, the
+        per-joint values of the config for them, the defaults chosen for them).
 
     Returns
     -------
@@ -51,11 +51,15 @@ def session_scenario(config=None, urdf=None):
     from exo_ilc.config.joints import arm_joint_names
     from exo_ilc.scenario import load_scenario
 
-    scenario = load_scenario(config)
     if urdf is None:
-        return scenario
+        return load_scenario(config)
     urdf = Path(urdf).resolve()
-    if arm_joint_names({"urdf": str(urdf)}, Path) == scenario.joint_names:
+    names = arm_joint_names({"urdf": str(urdf)}, Path)
+    try:
+        scenario = load_scenario(config)
+    except ExoIlcInputError:  # a config written for this arm: read it for this arm
+        scenario = None
+    if scenario is not None and scenario.joint_names == names:
         return scenario
     return load_scenario(config, {"urdf": str(urdf)})
 

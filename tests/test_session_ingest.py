@@ -117,3 +117,71 @@ def test_a_file_of_the_session_folder_is_not_a_trial(session):
         with pytest.raises(ExoIlcInputError, match="a file of the session folder itself"):
             session.add(session.root / name)
     assert tree_digest(session.root) == before
+
+
+# ---------------------------------------------------------------------- arms of N joints
+def _seven_joint_trial(tmp_path, named: bool, edit=None):
+    """The 7-joint arm, a reference, and a trial of it with q, qd, tau (columns by name or
+    number), ``edit(data, columns)`` applied before writing."""
+    from pathlib import Path
+
+    from exo_ilc.dynamics.rigid_body import ArmModel
+    from exo_ilc.io import read_trial_csv
+    from exo_ilc.reference import Reference
+
+    model = ArmModel.load(Path(__file__).resolve().parents[1] / "urdf" / "exo_arm7.urdf")
+    names = model.joint_names
+    ref = Reference.quintic([0.5, 0.4, 0.3, 0.6, 0.2, 0.1, 0.1], 0.4, 4e-3)
+    q = ref.q - 1e-3 * np.sin(np.pi * ref.t / ref.duration)[:, None]
+    columns = ["t"]
+    for prefix in ("q", "qd", "tau"):
+        columns += [f"{prefix}_{n}" if named else f"{prefix}{j}" for j, n in enumerate(names, 1)]
+    data = np.column_stack([ref.t, q, ref.qd, np.full_like(q, 0.5)])
+    if edit is not None:
+        edit(data, columns)
+    path = tmp_path / "trial7.csv"
+    path.write_bytes(csv_bytes(columns, data))
+    return model, ref, read_trial_csv(path, joints=names)
+
+
+@pytest.mark.parametrize("named", [False, True])
+def test_a_seven_joint_trial_goes_onto_the_grid_column_by_joint(tmp_path, named):
+    from exo_ilc.session.ingest import SessionLimits, check_positions, check_trial_values, on_grid
+
+    model, ref, table = _seven_joint_trial(tmp_path, named)
+    limits = SessionLimits()
+    check_positions(table, model, limits, ref)
+    check_trial_values(table, limits, model.effort_limit)
+    signals, how = on_grid(table, ref, limits)
+    assert how == "on the reference grid" and sorted(signals) == ["q", "qd", "tau"]
+    assert signals["q"].shape == (ref.t.size, 7)
+    np.testing.assert_array_equal(signals["q"], table.data[:, 1:8])
+    np.testing.assert_array_equal(signals["qd"], ref.qd)
+
+
+def test_a_seven_joint_trial_out_of_range_names_the_column_as_the_file_does(tmp_path):
+    from exo_ilc.session.ingest import SessionLimits, check_positions, check_trial_values
+
+    def edit(data, columns):
+        data[10, columns.index("q_wrist_flexion")] = 3.0
+        data[12, columns.index("tau_elbow_flexion")] = 1e6
+
+    model, ref, table = _seven_joint_trial(tmp_path, True, edit)
+    with pytest.raises(
+        ExoIlcInputError, match=r"line 12 \(t = 0.04 s\), column q_wrist_flexion: 3 rad"
+    ):
+        check_positions(table, model, SessionLimits(), ref)
+    with pytest.raises(
+        ExoIlcInputError, match=r"line 14 \(sample 12\), column tau_elbow_flexion: 1e\+06"
+    ):
+        check_trial_values(table, SessionLimits(), model.effort_limit)
+
+
+def test_a_reference_for_another_number_of_joints_than_the_arm_is_one_line(tmp_path):
+    from exo_ilc.reference import Reference
+    from exo_ilc.session.ingest import check_reference_limits
+
+    model, _, _ = _seven_joint_trial(tmp_path, False)
+    ref3 = Reference.quintic([0.5, 0.4, 0.3], 0.4, 4e-3)
+    with pytest.raises(ExoIlcInputError, match=r"^ref.csv: 3 joint columns, the arm has 7 joints"):
+        check_reference_limits("ref.csv", ref3, model)

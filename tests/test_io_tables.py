@@ -68,7 +68,10 @@ def test_a_comment_between_data_lines_is_still_refused(tmp_path):
 def test_headerless_file_with_other_columns_is_refused_with_one_line(tmp_path):
     path = tmp_path / "ref.csv"
     path.write_text("0,0,0,0,1\n0.1,0,0,0,1\n")
-    with pytest.raises(ExoIlcInputError, match="line 1: no header line, so expected columns t, q1..q3, got 5 columns"):
+    with pytest.raises(
+        ExoIlcInputError,
+        match="line 1: no header line, so expected columns t, q1..q3, got 5 columns",
+    ):
         read_reference_file(path)
 
 

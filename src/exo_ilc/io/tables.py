@@ -77,7 +77,7 @@ class Table:
         1-based line number of the first data row (sample 0), for messages.
     source : str
         The file name, for messages.
-    aliases : mapping of str to str
+    labels : mapping of str to str
         Numbered column name -> the joint-named column of the file standing for it
         (``q2`` -> ``q_shoulder_flexion``); empty when the file numbers its columns.
     """
@@ -86,7 +86,7 @@ class Table:
     data: np.ndarray
     first_line: int
     source: str
-    aliases: Mapping = field(default_factory=dict, compare=False)
+    labels: Mapping = field(default_factory=dict, compare=False)
 
     def label(self, name: str) -> str:
         """The file's name of column ``name`` (numbered or as in the file).
@@ -96,7 +96,7 @@ class Table:
         name : str
             Column name.
         """
-        return self.aliases.get(name, name)
+        return self.labels.get(name, name)
 
     def index(self, name: str) -> int:
         """The position of column ``name`` (numbered or as in the file) in :attr:`columns`.
@@ -272,7 +272,7 @@ def read_csv_table(
     Returns
     -------
     Table
-        Its :attr:`Table.aliases` say which columns the file named by an alias.
+        Its :attr:`Table.labels` say which columns the file named by an alias.
     """
     aliases = dict(aliases or {})
     if text is None:

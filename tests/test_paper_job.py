@@ -178,3 +178,22 @@ def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
         with open(out / "metrics.csv") as fh:
             rows[engine] = [float(r["max_abs_error"]) for r in csv.DictReader(fh)]
     np.testing.assert_allclose(rows["compiled"], rows["pinocchio"], rtol=1e-9)
+
+
+def test_run_json_records_the_reference_that_ran(tmp_path):
+    """A 4 s reference file: run.json says 4 s (run.duration is the quintic's 5 s)."""
+    from exo_ilc.jobs import paper_job
+    from exo_ilc.reference import Reference
+
+    ref = Reference.quintic([0.3, 0.2, 0.1], 4.0, 0.004)
+    rows = "\n".join(",".join(repr(float(x)) for x in (t, *q)) for t, q in zip(ref.t, ref.q))
+    (tmp_path / "reach.csv").write_text("t,q1,q2,q3\n" + rows + "\n")  # with a header
+    (tmp_path / "s.toml").write_text(
+        '[run]\ndt = 0.004\niterations = 2\nplants = ["linearized"]\nkeep_iterations = [1]\n'
+        '[reference]\ntype = "file"\nfile = "reach.csv"\n'
+    )
+    paper_job(tmp_path / "o", tmp_path / "s.toml", progress=False, playback=False)
+    run = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert run["reference"]["duration"] == pytest.approx(4.0)
+    assert run["reference"]["samples"] == 1001 and run["reference"]["name"] == "reach"
+    assert run["law"]["type"] == "sgn_pdd2"

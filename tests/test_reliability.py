@@ -85,7 +85,7 @@ def test_reference_csv_errors_name_the_file(cli, tmp_path):
     (tmp_path / "nan.csv").write_text("0,0,0,0\n0.5,nan,0,0\n1,0,0,0\n")
     (tmp_path / "empty.csv").write_text("# t, q1, q2, q3\n")
     for name, needle in (
-        ("nan.csv", "nan.csv': data row 2, column q1 is nan"),
+        ("nan.csv", "nan.csv': line 2 (sample 1), column q1: nan is not a finite number"),
         ("empty.csv", "empty.csv': no data rows"),
     ):
         (tmp_path / "s.toml").write_text(f'[reference]\ntype = "file"\nfile = "{name}"\n')

@@ -186,7 +186,9 @@ def test_run_json_records_the_reference_that_ran(tmp_path):
     from exo_ilc.reference import Reference
 
     ref = Reference.quintic([0.3, 0.2, 0.1], 4.0, 0.004)
-    rows = "\n".join(",".join(repr(float(x)) for x in (t, *q)) for t, q in zip(ref.t, ref.q))
+    rows = "\n".join(
+        ",".join(repr(float(x)) for x in (t, *q)) for t, q in zip(ref.t, ref.q, strict=True)
+    )
     (tmp_path / "reach.csv").write_text("t,q1,q2,q3\n" + rows + "\n")  # with a header
     (tmp_path / "s.toml").write_text(
         '[run]\ndt = 0.004\niterations = 2\nplants = ["linearized"]\nkeep_iterations = [1]\n'

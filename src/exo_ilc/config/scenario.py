@@ -13,7 +13,6 @@ per-joint keys are written, and what the paper's three-joint values give other a
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources

@@ -3,10 +3,12 @@
 The names a notebook needs are available from the package itself, imported on first use (so
 ``import exo_ilc`` stays cheap: it loads neither NumPy nor Pinocchio):
 
-* scenarios: :func:`load_scenario`, :class:`Scenario`, :class:`Reference`;
+* scenarios: :func:`load_scenario`, :class:`Scenario`, :class:`Reference`, and the one run
+  assembly :func:`setup_run` (:class:`RunSetup`);
 * the arm: :func:`paper_arm`, :func:`arm_from_anthropometry`, :func:`default_urdf`,
   :class:`ArmModel` with :func:`mass_matrix`, :func:`nonlinear_effects`, :func:`gravity`,
-  :func:`forward_dynamics`, :func:`inverse_dynamics`, :func:`computed_torque` (Pinocchio),
+  :func:`forward_dynamics`, :func:`inverse_dynamics`, :func:`inverse_dynamics_along`,
+  :func:`computed_torque` (Pinocchio), :func:`build_models` (any serial-chain URDF),
   and :class:`RodriguesModel` (the paper's eq. 1-5);
 * the laws: :class:`SgnPDD2` (the paper's) and :class:`SgnPDD2Options`, :class:`PType`,
   :class:`PDType`, :class:`PDD2`, :class:`QFiltered`, :class:`NoLearning`,
@@ -32,12 +34,14 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "exo_ilc.scenario": ("load_scenario", "Scenario"),
+    "exo_ilc.config.scenario": ("load_scenario", "Scenario"),
+    "exo_ilc.sim.setup": ("setup_run", "RunSetup"),
     "exo_ilc.reference": ("Reference",),
     "exo_ilc.arm": ("paper_arm", "arm_from_anthropometry", "ArmParameters"),
-    "exo_ilc.urdf": ("default_urdf", "load_urdf", "write_arm_urdf"),
+    "exo_ilc.urdf": ("default_urdf", "load_urdf", "write_arm_urdf", "build_models"),
     "exo_ilc.dynamics.rigid_body": (
         "ArmModel",
+        "inverse_dynamics_along",
         "mass_matrix",
         "nonlinear_effects",
         "gravity",
@@ -51,7 +55,8 @@ _EXPORTS = {
     "exo_ilc.control.laws": ("NoLearning", "PType", "PDType", "PDD2", "QFiltered"),
     "exo_ilc.control.model_based": ("NormOptimal", "Gradient", "InverseModel"),
     "exo_ilc.control.registry": ("make_law", "LAWS", "LINEAR_LAWS", "LawContext"),
-    "exo_ilc.sim.plants": ("LinearizedPlant", "NonlinearPlant"),
+    "exo_ilc.sim.linearized": ("LinearizedPlant",),
+    "exo_ilc.sim.nonlinear": ("NonlinearPlant",),
     "exo_ilc.sim.learning": ("run_learning", "LearningRun"),
     "exo_ilc.errors": ("ExoIlcInputError",),
 }

@@ -42,8 +42,9 @@ def run(args) -> int:
     path = Path(args.urdf) if args.urdf else default_urdf()
     arm = ArmModel.load(path)
     rod = RodriguesModel.from_urdf(path)
-    q = np.array([0.3, 0.5, 0.8])[: arm.nq]
-    qd = np.array([0.2, -0.4, 0.6])[: arm.nq]
+    # a sample state for any number of joints: the paper arm's (0.3, 0.5, 0.8) continued
+    q = np.resize([0.3, 0.5, 0.8], arm.nq)
+    qd = np.resize([0.2, -0.4, 0.6], arm.nq)
     data = arm.workspace()
     np.set_printoptions(precision=5, suppress=True)
     print(f"URDF: {path}")
@@ -54,4 +55,11 @@ def run(args) -> int:
     print("A(q), Rodrigues:\n", rod.mass_matrix(q))
     print("n(q, qd), Pinocchio RNEA:", nonlinear_effects(arm, data, q, qd))
     print("n(q, qd), Rodrigues:     ", rod.coriolis(q, qd) + rod.gravity(q))
+    gap = max(
+        float(np.abs(mass_matrix(arm, data, q) - rod.mass_matrix(q)).max()),
+        float(
+            np.abs(nonlinear_effects(arm, data, q, qd) - rod.coriolis(q, qd) - rod.gravity(q)).max()
+        ),
+    )
+    print(f"largest difference between the two models: {gap:.2e}")
     return 0

@@ -77,7 +77,8 @@ class SgnPDD2Options:
     The paper (eq. 12, 13, 21) leaves open what ``u_{k-1}`` is, how the error sums are
     taken, what the schedules of M' and M'' depend on, the gap of eq. (21) between 0.2 and
     0.5, where the acceleration error comes from, and which band a threshold value takes;
-    the README's option study ("Why these defaults") shows which choices matter.
+    the option study (docs/paper-experiment.md, "Why these defaults") shows which choices
+    matter.
 
     Attributes
     ----------

@@ -129,7 +129,10 @@ def compare_csv(results: list[CaseResult], tolerance: float) -> str:
     """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(COMPARE_COLUMNS)
+    done = [r.run.records["max_abs_error"].shape[1] for r in results if r.run.iterations]
+    n = max(done, default=3)  # one iterations_to_tol column per joint (3 on the paper's arm)
+    per_joint = [f"iterations_to_tol_j{j + 1}" for j in range(n)]
+    writer.writerow([*COMPARE_COLUMNS[:3], *per_joint, *COMPARE_COLUMNS[6:]])
     for r in results:
         run = r.run
         if run.iterations:
@@ -137,7 +140,7 @@ def compare_csv(results: list[CaseResult], tolerance: float) -> str:
             final = float(run.records["max_abs_error"][-1].max())
             peak = float(run.records["peak_abs_input"].max())
         else:
-            first, final, peak = [None] * 3, float("nan"), float("nan")
+            first, final, peak = [None] * n, float("nan"), float("nan")
         cells = [r.law, r.scenario, r.plant]
         cells += ["never" if f is None else str(f) for f in first]
         cells += [repr(final), "true" if _monotonic(run) else "false", repr(peak)]

@@ -55,9 +55,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
-from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.dynamics.rigid_body import ArmModel, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.torque_map import torque_map_along
@@ -169,13 +168,7 @@ def needed_torque(arm: ArmModel, reference: Reference) -> np.ndarray:
     arm : ArmModel
     reference : Reference
     """
-    model, data = arm.model, arm.model.createData()
-    return np.array(
-        [
-            pin.rnea(model, data, q, qd, qdd)
-            for q, qd, qdd in zip(reference.q, reference.qd, reference.qdd, strict=True)
-        ]
-    )
+    return inverse_dynamics_along(arm, reference.q, reference.qd, reference.qdd)
 
 
 def reference_torque_map(arm: ArmModel, reference: Reference):

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from exo_ilc.dynamics.rigid_body import inverse_dynamics_along
+
 __all__ = ["torque_mismatch", "gain_mismatch"]
 
 
@@ -30,16 +32,13 @@ def torque_mismatch(arms, reference) -> float:
         model at every sample (Frobenius norms over samples and joints): the relative error
         of the computed-torque inner loop of eq. (9) that learning has to make up for.
     """
-    import pinocchio as pin
-
-    nom, true = arms.nominal.model, arms.patient.model
-    dn, dt = nom.createData(), true.createData()
-    diff = total = 0.0
-    for q, qd, qdd in zip(reference.q, reference.qd, reference.qdd, strict=True):
-        tn = pin.rnea(nom, dn, q, qd, qdd)
-        tt = pin.rnea(true, dt, q, qd, qdd)
-        diff += float(np.dot(tn - tt, tn - tt))
-        total += float(np.dot(tt, tt))
+    ref = reference
+    tn = inverse_dynamics_along(arms.nominal, ref.q, ref.qd, ref.qdd)
+    tt = inverse_dynamics_along(arms.patient, ref.q, ref.qd, ref.qdd)
+    diff = total = 0.0  # sample by sample, in order: the same sums as before
+    for a, b in zip(tn, tt, strict=True):
+        diff += float(np.dot(a - b, a - b))
+        total += float(np.dot(b, b))
     return math.sqrt(diff / total) if total > 0 else 0.0
 
 

@@ -51,6 +51,8 @@ __all__ = [
 # Column layout of a kinematics workspace row (body j).
 _A, _O, _E, _R, _J, _W, _WD, _AO, _F, _N, _S = 0, 9, 12, 15, 18, 27, 30, 33, 36, 39, 42
 _KCOL = 51
+#: Columns of the composite-body scratch buffer of :func:`_mass`.
+_TCOL = 10
 
 
 @njit(cache=True, inline="always")
@@ -242,44 +244,67 @@ def _forces(F, K, tau):
 
 @njit(cache=True, inline="always")
 def _mass(F, K, T, M):
-    """A(q) into M from kinematics K (eq. 2); T is an (n, 9) scratch buffer."""
+    """A(q) into M from kinematics K by composite bodies in the world frame (eq. 2).
+
+    T is an (n, TCOL) scratch buffer. With every quantity about the world origin no frame
+    transformation is needed: the composite body of joint i (its subtree) is a sum of mass
+    ``m``, first moment ``h = sum m r_C`` and rotational inertia ``I_O = sum J + m (|r_C|^2 1
+    - r_C r_C^T)``; its momentum when joint i alone moves at unit rate is ``p = m v_O + w x
+    h``, ``L = h x v_O + I_O w`` (``w = e_i``, ``v_O = O_i x e_i`` for a revolute joint;
+    ``w = 0``, ``v_O = e_i`` for a prismatic one), and ``A_ji = e_j . (L + p x O_j)``
+    (revolute j) or ``e_j . p`` (prismatic j) for j = i and its ancestors. Quadratic in n,
+    where the quasi-base vectors of eq. 2 summed body by body are cubic.
+    """
     n = F.shape[0]
     for a in range(n):
         for b in range(n):
-            M[a, b] = 0.0
-    for i in range(n):
+            M[a, b] = 0.0  # joints on different branches of a tree stay uncoupled
+    for i in range(n):  # bodies about the world origin: m, h (1:4), I_O (4:10: xx yy zz xy xz yz)
         m = F[i, _M]
-        # Quasi-base vectors of body i: T_a(i) (0:3), Omega_a(i) (3:6), J_i Omega_a(i) (6:9).
-        a = i
-        while a >= 0:
-            ex, ey, ez = K[a, _E], K[a, _E + 1], K[a, _E + 2]
-            if F[a, _TYPE] == REVOLUTE:
-                rx = K[i, _R] - K[a, _O]
-                ry = K[i, _R + 1] - K[a, _O + 1]
-                rz = K[i, _R + 2] - K[a, _O + 2]
-                T[a, 0], T[a, 1], T[a, 2] = ey * rz - ez * ry, ez * rx - ex * rz, ex * ry - ey * rx
-                T[a, 3], T[a, 4], T[a, 5] = ex, ey, ez
-                T[a, 6] = K[i, _J] * ex + K[i, _J + 1] * ey + K[i, _J + 2] * ez
-                T[a, 7] = K[i, _J + 3] * ex + K[i, _J + 4] * ey + K[i, _J + 5] * ez
-                T[a, 8] = K[i, _J + 6] * ex + K[i, _J + 7] * ey + K[i, _J + 8] * ez
-            else:
-                T[a, 0], T[a, 1], T[a, 2] = ex, ey, ez
-                for c in range(3, 9):
-                    T[a, c] = 0.0
-            a = int(F[a, _PAR])
-        a = i
-        while a >= 0:
-            b = a
-            while b >= 0:
-                M[a, b] += m * (T[a, 0] * T[b, 0] + T[a, 1] * T[b, 1] + T[a, 2] * T[b, 2]) + (
-                    T[a, 3] * T[b, 6] + T[a, 4] * T[b, 7] + T[a, 5] * T[b, 8]
+        cx, cy, cz = K[i, _R], K[i, _R + 1], K[i, _R + 2]
+        T[i, 0] = m
+        T[i, 1], T[i, 2], T[i, 3] = m * cx, m * cy, m * cz
+        T[i, 4] = K[i, _J] + m * (cy * cy + cz * cz)
+        T[i, 5] = K[i, _J + 4] + m * (cx * cx + cz * cz)
+        T[i, 6] = K[i, _J + 8] + m * (cx * cx + cy * cy)
+        T[i, 7] = K[i, _J + 1] - m * cx * cy
+        T[i, 8] = K[i, _J + 2] - m * cx * cz
+        T[i, 9] = K[i, _J + 5] - m * cy * cz
+    for i in range(n - 1, 0, -1):  # composite bodies: children have larger indices
+        p = int(F[i, _PAR])
+        if p >= 0:
+            for c in range(_TCOL):
+                T[p, c] += T[i, c]
+    for i in range(n):
+        ex, ey, ez = K[i, _E], K[i, _E + 1], K[i, _E + 2]
+        m, hx, hy, hz = T[i, 0], T[i, 1], T[i, 2], T[i, 3]
+        if F[i, _TYPE] == REVOLUTE:
+            ox, oy, oz = K[i, _O], K[i, _O + 1], K[i, _O + 2]
+            vx, vy, vz = oy * ez - oz * ey, oz * ex - ox * ez, ox * ey - oy * ex
+            px = m * vx + ey * hz - ez * hy
+            py = m * vy + ez * hx - ex * hz
+            pz = m * vz + ex * hy - ey * hx
+            lx = hy * vz - hz * vy + T[i, 4] * ex + T[i, 7] * ey + T[i, 8] * ez
+            ly = hz * vx - hx * vz + T[i, 7] * ex + T[i, 5] * ey + T[i, 9] * ez
+            lz = hx * vy - hy * vx + T[i, 8] * ex + T[i, 9] * ey + T[i, 6] * ez
+        else:
+            px, py, pz = m * ex, m * ey, m * ez
+            lx, ly, lz = hy * ez - hz * ey, hz * ex - hx * ez, hx * ey - hy * ex
+        j = i
+        while j >= 0:
+            fx, fy, fz = K[j, _E], K[j, _E + 1], K[j, _E + 2]
+            if F[j, _TYPE] == REVOLUTE:
+                ox, oy, oz = K[j, _O], K[j, _O + 1], K[j, _O + 2]
+                x = (
+                    fx * (lx + py * oz - pz * oy)
+                    + fy * (ly + pz * ox - px * oz)
+                    + fz * (lz + px * oy - py * ox)
                 )
-                b = int(F[b, _PAR])
-            a = int(F[a, _PAR])
-    for a in range(n):
-        for b in range(a):
-            # Ancestors have smaller indices: the loop above filled M[a, b] for b < a.
-            M[b, a] = M[a, b]
+            else:
+                x = fx * px + fy * py + fz * pz
+            M[i, j] = x
+            M[j, i] = x
+            j = int(F[j, _PAR])
 
 
 @njit(cache=True, inline="always")
@@ -326,7 +351,7 @@ def _cached_kernels(stamp):
         _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
         n = F.shape[0]
         K = np.empty((n, _KCOL))
-        T = np.empty((n, 9))
+        T = np.empty((n, _TCOL))
         M = np.empty((n, n))
         b = np.empty(n)
         z = np.zeros(n)
@@ -350,7 +375,7 @@ def _cached_kernels(stamp):
         _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
         B, n = q.shape
         K = np.empty((n, _KCOL))
-        T = np.empty((n, 9))
+        T = np.empty((n, _TCOL))
         z = np.zeros(n)
         for s in range(start, B, step):
             _terms_one(F, G, q[s], qd[s], M[s], c[s], g[s], K, T, z)
@@ -588,5 +613,5 @@ def workspace(n):
     n : int
         Number of joints.
     """
-    return (np.empty((n, _KCOL)), np.empty((n, _KCOL)), np.empty((n, 9)), np.empty((n, n)),
+    return (np.empty((n, _KCOL)), np.empty((n, _KCOL)), np.empty((n, _TCOL)), np.empty((n, n)),
             np.empty(n))  # fmt: skip

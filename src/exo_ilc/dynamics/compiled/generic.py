@@ -123,35 +123,35 @@ def _kinematics(F, q, K):
                 + K[i, _A + 3 * r + 1] * ly
                 + K[i, _A + 3 * r + 2] * lz
             )
-        _world_inertia(F, K, i)
+        _world_inertia(F, K, K, i)
 
 
 @njit(cache=True, inline="always")
-def _world_inertia(F, K, i):
-    """J_i = A_i Ic_i A_i^T of body i into K (A_i already there)."""
+def _world_inertia(F, KA, KJ, i):
+    """J_i = A_i Ic_i A_i^T of body i (inertia in F, A_i in KA) into KJ (KA may be KJ)."""
     for r in range(3):  # B = A_i Ic (row r)
         for c in range(3):
-            K[i, _S + 3 * r + c] = (
-                K[i, _A + 3 * r] * F[i, _IC + c]
-                + K[i, _A + 3 * r + 1] * F[i, _IC + 3 + c]
-                + K[i, _A + 3 * r + 2] * F[i, _IC + 6 + c]
+            KJ[i, _S + 3 * r + c] = (
+                KA[i, _A + 3 * r] * F[i, _IC + c]
+                + KA[i, _A + 3 * r + 1] * F[i, _IC + 3 + c]
+                + KA[i, _A + 3 * r + 2] * F[i, _IC + 6 + c]
             )
     for r in range(3):
         for c in range(r, 3):
             x = (
-                K[i, _S + 3 * r] * K[i, _A + 3 * c]
-                + K[i, _S + 3 * r + 1] * K[i, _A + 3 * c + 1]
-                + K[i, _S + 3 * r + 2] * K[i, _A + 3 * c + 2]
+                KJ[i, _S + 3 * r] * KA[i, _A + 3 * c]
+                + KJ[i, _S + 3 * r + 1] * KA[i, _A + 3 * c + 1]
+                + KJ[i, _S + 3 * r + 2] * KA[i, _A + 3 * c + 2]
             )
-            K[i, _J + 3 * r + c] = x
-            K[i, _J + 3 * c + r] = x
+            KJ[i, _J + 3 * r + c] = x
+            KJ[i, _J + 3 * c + r] = x
 
 
 @njit(cache=True, inline="always")
 def _rnea(F, G, K, qd, qdd, gravity, tau):
     """tau = A qdd + c(q, qd) + gravity * g(q), world-frame Newton-Euler on kinematics K."""
     _motion(F, G, K, qd, qdd, gravity)
-    _forces(F, K, tau)
+    _forces(F, K, K, tau)
 
 
 @njit(cache=True, inline="always")
@@ -194,8 +194,12 @@ def _motion(F, G, K, qd, qdd, gravity):
 
 
 @njit(cache=True, inline="always")
-def _forces(F, K, tau):
-    """Force pass of Newton-Euler on the motion in K (from :func:`_motion`): tau."""
+def _forces(F, K, KJ, tau):
+    """Force pass of Newton-Euler on the motion in K (from :func:`_motion`): tau.
+
+    The world inertias are read from KJ and the joint forces written there (KJ may be K:
+    a model with another's geometry reads that one's kinematics and motion).
+    """
     n = F.shape[0]
     for i in range(n):
         wx, wy, wz = K[i, _W], K[i, _W + 1], K[i, _W + 2]
@@ -210,50 +214,51 @@ def _forces(F, K, tau):
         fz = m * (az + dx * ry - dy * rx + wx * cy - wy * cx)
         # N = J wd + w x (J w), moment about O_i: N + rc x f.
         j = _J
-        hx = K[i, j] * wx + K[i, j + 1] * wy + K[i, j + 2] * wz
-        hy = K[i, j + 3] * wx + K[i, j + 4] * wy + K[i, j + 5] * wz
-        hz = K[i, j + 6] * wx + K[i, j + 7] * wy + K[i, j + 8] * wz
-        nx = K[i, j] * dx + K[i, j + 1] * dy + K[i, j + 2] * dz + wy * hz - wz * hy
-        ny = K[i, j + 3] * dx + K[i, j + 4] * dy + K[i, j + 5] * dz + wz * hx - wx * hz
-        nz = K[i, j + 6] * dx + K[i, j + 7] * dy + K[i, j + 8] * dz + wx * hy - wy * hx
-        K[i, _F], K[i, _F + 1], K[i, _F + 2] = fx, fy, fz
-        K[i, _N] = nx + ry * fz - rz * fy
-        K[i, _N + 1] = ny + rz * fx - rx * fz
-        K[i, _N + 2] = nz + rx * fy - ry * fx
+        hx = KJ[i, j] * wx + KJ[i, j + 1] * wy + KJ[i, j + 2] * wz
+        hy = KJ[i, j + 3] * wx + KJ[i, j + 4] * wy + KJ[i, j + 5] * wz
+        hz = KJ[i, j + 6] * wx + KJ[i, j + 7] * wy + KJ[i, j + 8] * wz
+        nx = KJ[i, j] * dx + KJ[i, j + 1] * dy + KJ[i, j + 2] * dz + wy * hz - wz * hy
+        ny = KJ[i, j + 3] * dx + KJ[i, j + 4] * dy + KJ[i, j + 5] * dz + wz * hx - wx * hz
+        nz = KJ[i, j + 6] * dx + KJ[i, j + 7] * dy + KJ[i, j + 8] * dz + wx * hy - wy * hx
+        KJ[i, _F], KJ[i, _F + 1], KJ[i, _F + 2] = fx, fy, fz
+        KJ[i, _N] = nx + ry * fz - rz * fy
+        KJ[i, _N + 1] = ny + rz * fx - rx * fz
+        KJ[i, _N + 2] = nz + rx * fy - ry * fx
     for i in range(n - 1, -1, -1):
         ex, ey, ez = K[i, _E], K[i, _E + 1], K[i, _E + 2]
         if F[i, _TYPE] == REVOLUTE:
-            tau[i] = ex * K[i, _N] + ey * K[i, _N + 1] + ez * K[i, _N + 2]
+            tau[i] = ex * KJ[i, _N] + ey * KJ[i, _N + 1] + ez * KJ[i, _N + 2]
         else:
-            tau[i] = ex * K[i, _F] + ey * K[i, _F + 1] + ez * K[i, _F + 2]
+            tau[i] = ex * KJ[i, _F] + ey * KJ[i, _F + 1] + ez * KJ[i, _F + 2]
         p = int(F[i, _PAR])
         if p >= 0:
-            fx, fy, fz = K[i, _F], K[i, _F + 1], K[i, _F + 2]
+            fx, fy, fz = KJ[i, _F], KJ[i, _F + 1], KJ[i, _F + 2]
             lx, ly, lz = (
                 K[i, _O] - K[p, _O],
                 K[i, _O + 1] - K[p, _O + 1],
                 K[i, _O + 2] - K[p, _O + 2],
             )
-            K[p, _F] += fx
-            K[p, _F + 1] += fy
-            K[p, _F + 2] += fz
-            K[p, _N] += K[i, _N] + ly * fz - lz * fy
-            K[p, _N + 1] += K[i, _N + 1] + lz * fx - lx * fz
-            K[p, _N + 2] += K[i, _N + 2] + lx * fy - ly * fx
+            KJ[p, _F] += fx
+            KJ[p, _F + 1] += fy
+            KJ[p, _F + 2] += fz
+            KJ[p, _N] += KJ[i, _N] + ly * fz - lz * fy
+            KJ[p, _N + 1] += KJ[i, _N + 1] + lz * fx - lx * fz
+            KJ[p, _N + 2] += KJ[i, _N + 2] + lx * fy - ly * fx
 
 
 @njit(cache=True, inline="always")
-def _mass(F, K, T, M):
+def _mass(F, K, KJ, T, M):
     """A(q) into M from kinematics K by composite bodies in the world frame (eq. 2).
 
-    T is an (n, TCOL) scratch buffer. With every quantity about the world origin no frame
-    transformation is needed: the composite body of joint i (its subtree) is a sum of mass
-    ``m``, first moment ``h = sum m r_C`` and rotational inertia ``I_O = sum J + m (|r_C|^2 1
-    - r_C r_C^T)``; its momentum when joint i alone moves at unit rate is ``p = m v_O + w x
-    h``, ``L = h x v_O + I_O w`` (``w = e_i``, ``v_O = O_i x e_i`` for a revolute joint;
-    ``w = 0``, ``v_O = e_i`` for a prismatic one), and ``A_ji = e_j . (L + p x O_j)``
-    (revolute j) or ``e_j . p`` (prismatic j) for j = i and its ancestors. Quadratic in n,
-    where the quasi-base vectors of eq. 2 summed body by body are cubic.
+    Geometry from K, world inertias from KJ (may be K); T is an (n, TCOL) scratch buffer.
+    With every quantity about the world origin no frame transformation is needed: the
+    composite body of joint i (its subtree) is a sum of mass ``m``, first moment ``h = sum m
+    r_C`` and rotational inertia ``I_O = sum J + m (|r_C|^2 1 - r_C r_C^T)``; its momentum
+    when joint i alone moves at unit rate is ``p = m v_O + w x h``, ``L = h x v_O + I_O w``
+    (``w = e_i``, ``v_O = O_i x e_i`` for a revolute joint; ``w = 0``, ``v_O = e_i`` for a
+    prismatic one), and ``A_ji = e_j . (L + p x O_j)`` (revolute j) or ``e_j . p``
+    (prismatic j) for j = i and its ancestors. Quadratic in n, where the quasi-base vectors
+    of eq. 2 summed body by body are cubic.
     """
     n = F.shape[0]
     for a in range(n):
@@ -264,12 +269,12 @@ def _mass(F, K, T, M):
         cx, cy, cz = K[i, _R], K[i, _R + 1], K[i, _R + 2]
         T[i, 0] = m
         T[i, 1], T[i, 2], T[i, 3] = m * cx, m * cy, m * cz
-        T[i, 4] = K[i, _J] + m * (cy * cy + cz * cz)
-        T[i, 5] = K[i, _J + 4] + m * (cx * cx + cz * cz)
-        T[i, 6] = K[i, _J + 8] + m * (cx * cx + cy * cy)
-        T[i, 7] = K[i, _J + 1] - m * cx * cy
-        T[i, 8] = K[i, _J + 2] - m * cx * cz
-        T[i, 9] = K[i, _J + 5] - m * cy * cz
+        T[i, 4] = KJ[i, _J] + m * (cy * cy + cz * cz)
+        T[i, 5] = KJ[i, _J + 4] + m * (cx * cx + cz * cz)
+        T[i, 6] = KJ[i, _J + 8] + m * (cx * cx + cy * cy)
+        T[i, 7] = KJ[i, _J + 1] - m * cx * cy
+        T[i, 8] = KJ[i, _J + 2] - m * cx * cz
+        T[i, 9] = KJ[i, _J + 5] - m * cy * cz
     for i in range(n - 1, 0, -1):  # composite bodies: children have larger indices
         p = int(F[i, _PAR])
         if p >= 0:
@@ -309,29 +314,32 @@ def _mass(F, K, T, M):
 
 @njit(cache=True, inline="always")
 def _solve(M, rhs, out):
-    """out = M^-1 rhs by an in-place Cholesky factorization of the SPD matrix M."""
+    """out = M^-1 rhs by an in-place Cholesky factorization of the SPD matrix M.
+
+    The factor's diagonal is stored inverted (one division per row, not per entry).
+    """
     n = M.shape[0]
     for j in range(n):
         s = M[j, j]
         for k in range(j):
             s -= M[j, k] * M[j, k]
-        d = math.sqrt(s)
-        M[j, j] = d
+        r = 1.0 / math.sqrt(s)
+        M[j, j] = r
         for i in range(j + 1, n):
             s = M[i, j]
             for k in range(j):
                 s -= M[i, k] * M[j, k]
-            M[i, j] = s / d
+            M[i, j] = s * r
     for i in range(n):
         s = rhs[i]
         for k in range(i):
             s -= M[i, k] * out[k]
-        out[i] = s / M[i, i]
+        out[i] = s * M[i, i]
     for i in range(n - 1, -1, -1):
         s = out[i]
         for k in range(i + 1, n):
             s -= M[k, i] * out[k]
-        out[i] = s / M[i, i]
+        out[i] = s * M[i, i]
 
 
 # --------------------------------------------------------------------- single-state API
@@ -357,7 +365,7 @@ def _cached_kernels(stamp):
         z = np.zeros(n)
         _kinematics(F, q, K)
         _rnea(F, G, K, qd, z, 1.0, b)
-        _mass(F, K, T, M)
+        _mass(F, K, K, T, M)
         for j in range(n):
             b[j] = tau[j] - b[j]
         _solve(M, b, qdd)
@@ -366,7 +374,7 @@ def _cached_kernels(stamp):
     def terms_one(F, G, q, qd, M, c, g, K, T, z):
         _ = stamp  # part of numba's cache key (exo_ilc.dynamics.compiled.cache)
         _kinematics(F, q, K)
-        _mass(F, K, T, M)
+        _mass(F, K, K, T, M)
         _rnea(F, G, K, z, z, 1.0, g)
         _rnea(F, G, K, qd, z, 0.0, c)
 
@@ -406,7 +414,7 @@ def _cached_kernels(stamp):
         n = Fn.shape[0]
         _kinematics(Fn, q, Kn)
         _motion(Fn, Gn, Kn, qd, u, 1.0)
-        _forces(Fn, Kn, v)
+        _forces(Fn, Kn, Kn, v)
         for j in range(n):
             x = v[j]
             if lim[0] >= 0.0:
@@ -415,18 +423,16 @@ def _cached_kernels(stamp):
                 elif x < -lim[j]:
                     v[j] = -lim[j]
             sat[j] = v[j] != x
-        if shared:
+        if shared:  # the nominal's kinematics and motion, the patient's inertias
             for i in range(n):
-                for c in range(_J):
-                    Kp[i, c] = Kn[i, c]
-                for c in range(_W, _F):
-                    Kp[i, c] = Kn[i, c]
-                _world_inertia(Fp, Kp, i)
+                _world_inertia(Fp, Kn, Kp, i)
+            _forces(Fp, Kn, Kp, b)
+            _mass(Fp, Kn, Kp, T, M)
         else:
             _kinematics(Fp, q, Kp)
             _motion(Fp, Gp, Kp, qd, u, 1.0)
-        _forces(Fp, Kp, b)
-        _mass(Fp, Kp, T, M)
+            _forces(Fp, Kp, Kp, b)
+            _mass(Fp, Kp, Kp, T, M)
         for j in range(n):
             b[j] = v[j] + TP[k, j] - b[j]
         _solve(M, b, a)

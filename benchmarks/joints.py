@@ -15,9 +15,10 @@ Parts (keys of the JSON, ``benchmarks/joints.json`` by default):
   exoskeleton's chain: largest |q| difference over a trial, compiled vs Pinocchio engine and
   both vs the plain reference engine (goal <= 1e-9 rad), and 5 trials of ``pd_type``.
 * ``seven`` -- the 7-joint arm, masses +20 %: ``newton_ilc``, max |e| per trial and joint
-  (goal: <= 1e-3 rad on every joint by trial 3); the same arm with actuators at 85 % of
-  the torque the motion needs (as ``weak_actuators`` on the 3-joint arm) and saturation:
-  ``constrained_newton_ilc``, clipped samples per trial (goal: none after trial 3).
+  (goal: <= 1e-3 rad on every joint by trial 3); the nominal arm with the shoulder's and the
+  elbow's actuators at 85 % of the torque the motion needs (as ``weak_actuators`` on the
+  3-joint arm, :func:`weak_limits`) and saturation: ``constrained_newton_ilc``, clipped
+  samples per trial (goal: none after trial 3), the motion in 0.5, 1 and 2 s.
 * ``rodrigues`` -- the Rodrigues model against Pinocchio on the 7-joint arm (A, c, g on
   random states; goal <= 1e-12).
 
@@ -368,8 +369,8 @@ def weak_limits(arm: ArmModel, ref: Reference, fraction: float = 0.85, joints: i
     return limit
 
 
-def seven_runs(duration: float, dt: float, trials: int, weak: bool = True) -> dict:
-    """newton_ilc on the 7-joint arm, masses +20 %, and constrained_newton_ilc under limits.
+def seven_runs(duration: float, dt: float, trials: int) -> dict:
+    """newton_ilc on the 7-joint arm with masses +20 %.
 
     Parameters
     ----------
@@ -377,9 +378,6 @@ def seven_runs(duration: float, dt: float, trials: int, weak: bool = True) -> di
         Trial length and sample time (s).
     trials : int
         Trials per run.
-    weak : bool
-        Also run the constrained law with weak actuators (:func:`weak_limits`) on the
-        nominal arm (as ``weak_actuators``: no mass mismatch).
 
     Returns
     -------
@@ -389,35 +387,64 @@ def seven_runs(duration: float, dt: float, trials: int, weak: bool = True) -> di
     nominal = ArmModel.from_parameters(params)
     patient = ArmModel.from_parameters(params.scaled(mass_factor=1.2))
     ref = seven_reference(duration, dt)
-    fb = pd_gains(SEVEN_WN, 1.0, 7)
-    out = {"duration_s": duration, "dt_s": dt, "joints": list(nominal.joint_names)}
     start = time.perf_counter()
-    run = learn(NonlinearPlant(patient, nominal), "newton_ilc", {}, ref, fb, trials)
-    err = run.records["max_abs_error"]
-    out["newton_ilc"] = {
+    run = learn(NonlinearPlant(patient, nominal), "newton_ilc", {}, ref, pd_gains(SEVEN_WN, 1.0, 7),
+                trials)  # fmt: skip
+    return {
+        "duration_s": duration,
+        "dt_s": dt,
+        "joints": list(nominal.joint_names),
         "seconds": time.perf_counter() - start,
-        "max_abs_error_rad": err.tolist(),
+        "max_abs_error_rad": run.records["max_abs_error"].tolist(),
         "first_within_1e-3": run.first_within(1e-3),
         "stopped": run.stopped,
     }
-    if weak:  # as weak_actuators: the patient is the nominal arm, the actuators are weak
-        limit = weak_limits(nominal, ref)
-        plant = NonlinearPlant(nominal, nominal, saturate=True, effort_limit=limit)
-        start = time.perf_counter()
-        run = learn(plant, "constrained_newton_ilc", {}, ref, fb, trials)
-        out["constrained_newton_ilc"] = {
-            "seconds": time.perf_counter() - start,
-            "effort_limit_Nm": limit.tolist(),
-            "clipped_samples": run.saturated_samples.tolist(),
-            "max_abs_error_rad": run.records["max_abs_error"].tolist(),
-            "stopped": run.stopped,
-        }
-    return out
+
+
+def weak_runs(duration: float, dt: float, trials: int) -> dict:
+    """constrained_newton_ilc on the 7-joint arm with weak actuators (:func:`weak_limits`).
+
+    As ``weak_actuators``: the patient is the nominal arm, saturation on.
+
+    Parameters
+    ----------
+    duration, dt : float
+        Trial length and sample time (s).
+    trials : int
+        Trials per run.
+
+    Returns
+    -------
+    dict
+    """
+    nominal = ArmModel.from_parameters(arm_from_anthropometry(joints=7))
+    ref = seven_reference(duration, dt)
+    limit = weak_limits(nominal, ref)
+    plant = NonlinearPlant(nominal, nominal, saturate=True, effort_limit=limit)
+    start = time.perf_counter()
+    run = learn(plant, "constrained_newton_ilc", {}, ref, pd_gains(SEVEN_WN, 1.0, 7), trials)
+    return {
+        "duration_s": duration,
+        "dt_s": dt,
+        "seconds": time.perf_counter() - start,
+        "effort_limit_Nm": limit.tolist(),
+        "clipped_samples": run.saturated_samples.tolist(),
+        "clipped_samples_per_joint": run.records["saturated_samples"].tolist(),
+        "max_abs_error_rad": run.records["max_abs_error"].tolist(),
+        "stopped": run.stopped,
+    }
+
+
+#: (duration, dt) of the weak-actuator runs: the same motion faster and slower.
+WEAK_SETTINGS = ((0.5, 0.005), (1.0, 0.004), (2.0, 0.002))
 
 
 def bench_seven(quick: bool) -> dict:
     """The 7-joint goals (see the module notes)."""
-    return seven_runs(*((0.5, 0.005, 3) if quick else (2.0, 0.002, 6)))
+    trials = 3 if quick else 6
+    out = seven_runs(*((0.5, 0.005) if quick else (2.0, 0.002)), trials)
+    out["weak"] = [weak_runs(T, dt, trials) for T, dt in WEAK_SETTINGS[: 1 if quick else 3]]
+    return out
 
 
 # ------------------------------------------------------------------------------- rodrigues
@@ -510,17 +537,17 @@ def table(results: dict) -> str:
             "| trial | " + " | ".join(names) + " |",
             "|---" * (len(names) + 1) + "|",
         ]
-        for k, row in enumerate(s["newton_ilc"]["max_abs_error_rad"], 1):
+        for k, row in enumerate(s["max_abs_error_rad"], 1):
             out.append(f"| {k} | " + " | ".join(f"{x:.1e}" for x in row) + " |")
-        if "constrained_newton_ilc" in s:
-            r = s["constrained_newton_ilc"]
+        for r in s["weak"]:
             lim = ", ".join(f"{x:.2f}" for x in r["effort_limit_Nm"])
+            stopped = f", stopped: {r['stopped']}" if r["stopped"] else ""
             out += [
                 "",
-                f"constrained_newton_ilc, weak actuators ({lim} N m), clipped samples and "
-                "max |e| over the joints per trial:",
+                f"constrained_newton_ilc, {r['duration_s']:g} s at {r['dt_s'] * 1e3:g} ms, "
+                f"weak actuators ({lim} N m){stopped}:",
                 "",
-                r"| trial | clipped samples | max \|e\| (rad) |",
+                r"| trial | clipped samples | max \|e\| over the joints (rad) |",
                 "|---|---|---|",
             ]
             for k, (n, e) in enumerate(

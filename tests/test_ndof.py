@@ -123,3 +123,17 @@ def test_newton_ilc_reaches_a_milliradian_on_every_joint_of_the_heavier_seven_jo
     err = run.records["max_abs_error"]
     assert err[0].min() > 1e-2  # the first (PD-only) trial is far off on every joint
     assert np.all(err[2] <= 1e-3), err[2]
+
+
+def test_batched_trials_of_seven_joint_patients_equal_the_single_trials():
+    params = arm_from_anthropometry(joints=7)
+    nominal = ArmModel.from_parameters(params)
+    patients = [ArmModel.from_parameters(params.scaled(mass_factor=f)) for f in (0.9, 1.2)]
+    ref = motion(nominal, 0.3, 0.002)
+    fb = gains(7)
+    u_ff = np.stack([0.3 * np.cos(3 * ref.t)[:, None] * np.ones(7)] * 2)
+    plant = NonlinearPlant(nominal, nominal)
+    batch = plant.run_batch(u_ff, ref, fb, patients=patients, parallel=False)
+    for b, patient in enumerate(patients):
+        one = NonlinearPlant(patient, nominal).run_trial(u_ff[b], ref, fb)
+        np.testing.assert_array_equal(batch.trial(b).data.q, one.data.q)

@@ -174,16 +174,11 @@ def machine() -> dict:
     """Where and when the figures were measured."""
     import numba
 
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "numba": numba.__version__,
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
-        "load_average": os.getloadavg()[0],
-    }
+    versions = {m.__name__: m.__version__ for m in (np, pin, numba)}
+    return {"python": platform.python_version(), **versions, "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+            "load_average": os.getloadavg()[0]}  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------ cost
@@ -337,9 +332,10 @@ def seven_reference(duration: float, dt: float) -> Reference:
     return Reference.quintic(q1, duration, dt, q0)
 
 
-#: PD feedback of the 7-joint runs: wn = 15 rad/s, critically damped, every joint (the
-#: computed-torque loop makes every joint a unit mass, so one gain fits all; the paper arm's
-#: feedback is of the same order).
+#: PD feedback of the 7-joint runs, every joint: Kp = 225, Kv = 30 (wn 15 rad/s, critically
+#: damped). Stiffer than the paper arm's (wn 1.4-5): computed torque makes each joint a unit
+#: mass, the light wrist and forearm are driven by the proximal joints' model error, and the
+#: stiffer loop keeps trial 1 within 0.07 rad, where newton_ilc's linearization holds.
 SEVEN_WN = 15.0
 
 

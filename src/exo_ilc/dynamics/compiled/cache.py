@@ -16,7 +16,7 @@ from pathlib import Path
 __all__ = ["STAMP", "source_stamp"]
 
 #: The modules whose numba code the cached kernels compile in.
-_SOURCES = ("packing.py", "generic.py", "serial3r.py", "trial.py")
+_SOURCES = ("packing.py", "joint_space.py", "generic.py", "serial3r.py", "trial.py")
 
 
 def source_stamp(names=_SOURCES) -> str:

@@ -345,9 +345,8 @@ def weak_limits(arm: ArmModel, ref: Reference, fraction: float = 0.85, joints: i
     As ``weak_actuators`` on the 3-joint arm (85 % of the need): the shoulder's three joints
     and the elbow get ``fraction`` of the peak |inverse-dynamics torque| along ``ref``; the
     forearm and wrist keep the URDF's limits (5-6 N m, some 50 times what this motion needs).
-    With every joint at 85 % the PD-only first trial leaves its bound: the clipped, very
-    light hand swings into the wrist's own gimbal lock (wrist flexion near 90 deg puts the
-    deviation axis along the pronation axis) -- measured, see benchmarks/README.md.
+    With every joint at 85 % the PD-only first trial leaves the state bound (|qd| > 200
+    rad/s) at t = 0.90, 1.72, 2.04, 3.70 s of the 1, 2, 3, 5 s motions (benchmarks/README.md).
 
     Parameters
     ----------

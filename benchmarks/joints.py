@@ -42,6 +42,7 @@ from exo_ilc.arm import JointSpec, LimbParameters, _deg, arm_from_anthropometry,
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.registry import LawContext, make_law
 from exo_ilc.dynamics.rigid_body import ArmModel
+from exo_ilc.interrupt import Interrupted, exit_code, interruptible
 from exo_ilc.reference import Reference
 from exo_ilc.segment import frustum_segment
 from exo_ilc.sim.engines.reference import reference_trial
@@ -249,21 +250,13 @@ def engine_agreement(nominal: ArmModel, patient: ArmModel, ref: Reference, fb: P
         e: NonlinearPlant(patient, nominal, engine=e).run_trial(u_ff, ref, fb).data.q
         for e in ("compiled", "pinocchio")
     }
-    w = u_ff + pd_reference(ref, fb)
-    eta = np.zeros_like(ref.q)
+    w, eta = u_ff + pd_reference(ref, fb), np.zeros_like(ref.q)
     q["reference"] = reference_trial(
         nominal.model, patient.model, w, fb.kp, fb.kv, eta, None, None, ref.q[0], ref.qd[0],
         ref.dt, 20.0, 200.0,
     )[0]  # fmt: skip
-
-    def diff(a, b):
-        return float(np.abs(q[a] - q[b]).max())
-
-    return {
-        "compiled_vs_pinocchio": diff("compiled", "pinocchio"),
-        "compiled_vs_reference": diff("compiled", "reference"),
-        "pinocchio_vs_reference": diff("pinocchio", "reference"),
-    }
+    pairs = (("compiled", "pinocchio"), ("compiled", "reference"), ("pinocchio", "reference"))
+    return {f"{a}_vs_{b}": float(np.abs(q[a] - q[b]).max()) for a, b in pairs}
 
 
 def learn(plant: NonlinearPlant, law: str, params: dict, ref: Reference, fb, trials: int):
@@ -582,17 +575,22 @@ def main(argv=None) -> int:
         return 2
     bench = {"cost": bench_cost, "robots": bench_robots, "seven": bench_seven,
              "rodrigues": bench_rodrigues}  # fmt: skip
-    results = {"machine": machine(), "quick": args.quick}
-    for part in parts:
-        print(f"{part} ...", file=sys.stderr, flush=True)
-        start = time.perf_counter()
-        results[part] = bench[part](args.quick)
-        results[part]["load_average_at_start"] = os.getloadavg()[0]
-        results[part]["wall_s"] = time.perf_counter() - start
+    results, code = {"machine": machine(), "quick": args.quick}, 0
+    with interruptible():
+        try:
+            for part in parts:
+                print(f"{part} ...", file=sys.stderr, flush=True)
+                start, load = time.perf_counter(), os.getloadavg()[0]
+                results[part] = bench[part](args.quick)
+                results[part].update(load_average_at_start=load, wall_s=time.perf_counter() - start)
+        except Interrupted:  # keep the finished parts
+            code = exit_code()
+            done = [p for p in parts if p in results]
+            print(f"joints.py: interrupted; keeping the finished parts {done}", file=sys.stderr)
     results["machine"]["end_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
     Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     print(table(results))
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ Parts (keys of the JSON, ``benchmarks/joints.json`` by default):
   (goal: <= 1e-3 rad on every joint by trial 3); the nominal arm with the shoulder's and the
   elbow's actuators at 85 % of the torque the motion needs (as ``weak_actuators`` on the
   3-joint arm, :func:`weak_limits`) and saturation: ``constrained_newton_ilc``, clipped
-  samples per trial (goal: none after trial 3), the motion in 0.5, 1 and 2 s.
+  samples per trial (goal: none after trial 3), the motion in 0.5, 1, 2 s (and 95 % in 2 s).
 * ``rodrigues`` -- the Rodrigues model against Pinocchio on the 7-joint arm (A, c, g on
   random states; goal <= 1e-12).
 
@@ -389,7 +389,7 @@ def seven_runs(duration: float, dt: float, trials: int) -> dict:
     }
 
 
-def weak_runs(duration: float, dt: float, trials: int) -> dict:
+def weak_runs(duration: float, dt: float, trials: int, fraction: float = 0.85) -> dict:
     """constrained_newton_ilc on the 7-joint arm with weak actuators (:func:`weak_limits`).
 
     As ``weak_actuators``: the patient is the nominal arm, saturation on.
@@ -400,6 +400,8 @@ def weak_runs(duration: float, dt: float, trials: int) -> dict:
         Trial length and sample time (s).
     trials : int
         Trials per run.
+    fraction : float
+        Of the need, on the weak joints (:func:`weak_limits`).
 
     Returns
     -------
@@ -407,13 +409,14 @@ def weak_runs(duration: float, dt: float, trials: int) -> dict:
     """
     nominal = ArmModel.from_parameters(arm_from_anthropometry(joints=7))
     ref = seven_reference(duration, dt)
-    limit = weak_limits(nominal, ref)
+    limit = weak_limits(nominal, ref, fraction)
     plant = NonlinearPlant(nominal, nominal, saturate=True, effort_limit=limit)
     start = time.perf_counter()
     run = learn(plant, "constrained_newton_ilc", {}, ref, pd_gains(SEVEN_WN, 1.0, 7), trials)
     return {
         "duration_s": duration,
         "dt_s": dt,
+        "fraction": fraction,
         "seconds": time.perf_counter() - start,
         "effort_limit_Nm": limit.tolist(),
         "clipped_samples": run.saturated_samples.tolist(),
@@ -423,15 +426,15 @@ def weak_runs(duration: float, dt: float, trials: int) -> dict:
     }
 
 
-#: (duration, dt) of the weak-actuator runs: the same motion faster and slower.
-WEAK_SETTINGS = ((0.5, 0.005), (1.0, 0.004), (2.0, 0.002))
+#: (duration, dt, fraction of the need) of the weak-actuator runs.
+WEAK_SETTINGS = ((0.5, 0.005, 0.85), (1.0, 0.004, 0.85), (2.0, 0.002, 0.85), (2.0, 0.002, 0.95))
 
 
 def bench_seven(quick: bool) -> dict:
     """The 7-joint goals (see the module notes)."""
     trials = 3 if quick else 6
     out = seven_runs(*((0.5, 0.005) if quick else (2.0, 0.002)), trials)
-    out["weak"] = [weak_runs(T, dt, trials) for T, dt in WEAK_SETTINGS[: 1 if quick else 3]]
+    out["weak"] = [weak_runs(T, dt, trials, f) for T, dt, f in WEAK_SETTINGS[: 1 if quick else 4]]
     return out
 
 
@@ -533,7 +536,7 @@ def table(results: dict) -> str:
             out += [
                 "",
                 f"constrained_newton_ilc, {r['duration_s']:g} s at {r['dt_s'] * 1e3:g} ms, "
-                f"weak actuators ({lim} N m){stopped}:",
+                f"weak actuators at {r['fraction']:.0%} ({lim} N m){stopped}:",
                 "",
                 r"| trial | clipped samples | max \|e\| over the joints (rad) |",
                 "|---|---|---|",

@@ -31,7 +31,7 @@ def test_every_scenario_runs_and_is_reproducible(scenario, short_config, tmp_pat
     nonlinear = ("saturation", "weak_actuators", "mass_mismatch", "length_mismatch")
     nonlinear += ("recovering", "slacking", "stable_weak")  # with a patient (sim/human.py)
     nonlinear += ("combined_mismatch", "mismatch_noise")  # learning the patient
-    nonlinear += ("weak_mismatch", "fatigue")  # weak patients (issue 10)
+    nonlinear += ("weak_mismatch", "fatigue")  # weak patients
     assert a.plant == ("nonlinear" if scenario in nonlinear else "linearized")
 
 
@@ -90,14 +90,14 @@ def test_compare_cli_rejects_unknown_names(tmp_path):
 
 
 def test_run_case_writes_nothing_into_the_current_folder(short_config, tmp_path, monkeypatch):
-    """Defect 9: run_case(workdir=None) wrote ./{scenario}_{law}/ into the current folder."""
+    """run_case(workdir=None) writes no ./{scenario}_{law}/ into the current folder."""
     monkeypatch.chdir(tmp_path)
     run_case("pd_type", "mass_mismatch", 1, config=short_config)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_run_case_leaves_the_callers_config_alone(short_config):
-    """Defect 10: run_case mutated the caller's config (its plants, iterations, overrides)."""
+    """run_case leaves the caller's config (its plants, iterations, overrides) as it was."""
     import copy
 
     before = copy.deepcopy(short_config)
@@ -107,7 +107,7 @@ def test_run_case_leaves_the_callers_config_alone(short_config):
 
 
 def test_run_case_honours_with_disturbance(short_config):
-    """Defect 10: nonlinear.with_disturbance = false was ignored by run_case."""
+    """run_case honours nonlinear.with_disturbance = false: the run differs without eta."""
     import copy
 
     quiet = copy.deepcopy(short_config)
@@ -124,3 +124,27 @@ def test_a_law_that_needs_the_arm_is_not_run_on_the_linearized_plant(short_confi
     assert r.run.iterations == 0 and "patient_model" in r.run.stopped
     row = list(csv.reader(compare_csv([r], 1e-3).splitlines()))[1]
     assert row[-1].startswith("not run") and row[3:6] == ["never"] * 3
+
+
+def test_compare_rows_say_why_a_run_stopped():
+    """The table's last column says why a run stopped (empty for a run that did not)."""
+    config = load_scenario().config
+    config["run"]["duration"] = 1.0
+    config["safety"]["max_abs_q"] = 2.0
+    results = compare(
+        ("pd_type", "sgn_pdd2_open_loop"), ("nominal",), 2, workers=1, progress=False, config=config
+    )
+    rows = list(csv.DictReader(compare_csv(results, 1e-3).splitlines()))
+    assert COMPARE_COLUMNS[-1] == "stopped" and COMPARE_COLUMNS[:9] == (
+        "law",
+        "scenario",
+        "plant",
+        "iterations_to_tol_j1",
+        "iterations_to_tol_j2",
+        "iterations_to_tol_j3",
+        "final_max_abs_error",
+        "monotonic",
+        "peak_abs_input",
+    )
+    assert rows[0]["law"] == "pd_type" and rows[0]["stopped"] == ""
+    assert rows[1]["stopped"].startswith("iteration 1:") and "bound" in rows[1]["stopped"]

@@ -151,7 +151,8 @@ _NON_FINITE = [
 def test_non_finite_numbers_are_refused_naming_link_or_joint_and_field(
     tmp_path, pattern, repl, owner, field
 ):
-    """Defect 2: NaN in an inertial origin made Pinocchio drop the link's inertia (0 kg)."""
+    """A NaN or inf in the URDF is refused, naming the link or joint and the field (Pinocchio
+    would otherwise drop, e.g., a link's inertia with a NaN origin: 0 kg)."""
     from exo_ilc.dynamics.rodrigues import RodriguesModel
 
     text, count = re.subn(pattern, repl, _ARM_TEXT, count=1)
@@ -197,7 +198,7 @@ def test_serial_chain_of_a_loaded_urdf_refuses_non_finite_poses():
 
 @pytest.mark.parametrize("kind,nq", [("floating", 7), ("continuous", 2)])
 def test_unsupported_joint_is_named_by_its_type(tmp_path, kind, nq):
-    """Defect 8: a floating joint was called "continuous"."""
+    """An unsupported joint is named by its own type (floating is not called continuous)."""
     text = _ARM_TEXT.replace(
         '<joint name="shoulder_abduction" type="revolute">',
         f'<joint name="shoulder_abduction" type="{kind}">',

@@ -1,4 +1,4 @@
-"""The nonlinear plant's two engines in use: packing, learning runs, masks, divergence.
+"""The compiled kernels in use (exo_ilc.dynamics.compiled), through the nonlinear plant.
 
 The kernels themselves are checked against the reference engine and Pinocchio in
 tests/test_engines.py (one contract over every fast/reference pair). Here: models the
@@ -15,7 +15,7 @@ import pinocchio as pin
 import pytest
 
 from exo_ilc.arm import paper_arm
-from exo_ilc.dynamics import kernels
+from exo_ilc.dynamics import compiled
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged, UnsupportedChainError
 from exo_ilc.scenario import load_scenario
@@ -52,11 +52,11 @@ def test_pack_model_refuses_joints_it_cannot_represent():
     model = pin.Model()
     model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     with pytest.raises(UnsupportedChainError):
-        kernels.pack_model(model)
+        compiled.pack_model(model)
     model = pin.Model()
     model.addJoint(0, pin.JointModelHZ(0.1), pin.SE3.Identity(), "screw")
     with pytest.raises(UnsupportedChainError, match="neither revolute nor prismatic"):
-        kernels.pack_model(model)
+        compiled.pack_model(model)
 
 
 def _run(plant_arm, nominal, scenario, engine, saturate, iterations):
@@ -147,7 +147,7 @@ def test_arms_are_built_in_memory(tmp_path, monkeypatch, arms):
     assert on_disk.urdf_path.is_file()
     q = np.array([0.4, -0.3, 1.1])
     for x, y in zip(
-        kernels.pack_model(arm), kernels.pack_model(on_disk), strict=True
+        compiled.pack_model(arm), compiled.pack_model(on_disk), strict=True
     ):  # same model either way
         np.testing.assert_allclose(x, y, atol=1e-15)
     M1 = pin.crba(arm.model, arm.workspace(), q)

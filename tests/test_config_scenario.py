@@ -1,10 +1,10 @@
-"""The paper's scenario as data: loading, overriding, validation messages."""
+"""exo_ilc.config.scenario: the paper's scenario as data, overrides, validation messages."""
 
 import numpy as np
 import pytest
 
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.scenario import load_scenario
 
 
 def test_shipped_scenario_holds_the_papers_numbers():

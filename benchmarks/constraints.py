@@ -1,4 +1,4 @@
-"""Measurements of issue 10 (weak patients): windup, constrained ILC, best feasible, drift.
+"""Measurements behind docs/weak-patients.md: windup, constrained ILC, best feasible, drift.
 
 Long runs, kept out of the tests. Writes JSON and CSV into the folder given::
 
@@ -11,9 +11,9 @@ Long runs, kept out of the tests. Writes JSON and CSV into the folder given::
 
 ``tables`` writes docs/weak-patients.md's two comparison tables (markdown) from the
 compare_iterations CSVs of a ``windup ... project`` and a ``windup ... off`` run (several
-CSVs of one mode joined with commas); BEFORE_JSON, optional, holds the projection-only
-numbers of the earlier anti-windup (peak |u_ff| per trial and RMS error per trial by
-``law/scenario``) for the before/after columns.
+CSVs of one mode joined with commas); BEFORE_JSON, optional, holds the numbers of a
+projection-only anti-windup (peak |u_ff| per trial and RMS error per trial by
+``law/scenario``) for the columns that compare against it.
 """
 
 from __future__ import annotations
@@ -356,8 +356,8 @@ def tables(out: Path, project_csv: str, off_csv: str, before_json: str = ""):
     """Markdown of the two tables of docs/weak-patients.md (weak_patients_tables.md).
 
     RMS error over all joints and samples per trial comes from the windup JSON next to each
-    CSV (the CSVs carry max |e| per joint only); growth: trial 50 against trials 1-10 (the
-    issue's goal) and against trials 1-25 (late growth, the proposed windup metric).
+    CSV (the CSVs carry max |e| per joint only); growth: trial 50 against trials 1-10 and
+    against trials 1-25 (late growth, the windup metric).
     """
     from exo_ilc.io import atomic_write_bytes
 

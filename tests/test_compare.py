@@ -148,3 +148,47 @@ def test_compare_rows_say_why_a_run_stopped():
     )
     assert rows[0]["law"] == "pd_type" and rows[0]["stopped"] == ""
     assert rows[1]["stopped"].startswith("iteration 1:") and "bound" in rows[1]["stopped"]
+
+
+def test_compare_iterations_csv(tmp_path):
+    """compare_iterations.csv: one row per law, scenario, iteration and joint."""
+    from exo_ilc.sim.compare import ITERATION_COLUMNS, compare_iterations_csv
+
+    config = load_scenario().config
+    config["run"]["duration"] = 0.5
+    res = compare(
+        ("pd_type", "sgn_pdd2"),
+        ("nominal", "fatigue"),
+        iterations=2,
+        workers=1,
+        progress=False,
+        config=config,
+    )
+    rows = list(csv.reader(compare_iterations_csv(res).splitlines()))
+    assert (
+        rows[0]
+        == list(ITERATION_COLUMNS)
+        == [
+            "law",
+            "scenario",
+            "plant",
+            "iteration",
+            "joint",
+            "max_abs_error",
+            "peak_abs_input",
+            "peak_abs_feedforward",
+            "saturated_samples",
+        ]
+    )
+    assert len(rows) == 1 + 2 * 2 * 2 * 3
+    r0 = res[0].run.records
+    first = rows[1]
+    assert first[:5] == [res[0].law, res[0].scenario, res[0].plant, "1", "1"]
+    assert float(first[7]) == r0["peak_abs_feedforward"][0, 0]
+    # trial 1 of pd_type runs without feedforward (u_ff = 0) but with feedback (u != 0)
+    trial1 = [r for r in rows[1:] if r[0] == "pd_type" and r[3] == "1"]
+    assert all(float(r[7]) == 0.0 and float(r[6]) > 0 for r in trial1)
+    trial2 = [r for r in rows[1:] if r[0] == "pd_type" and r[3] == "2"]
+    assert all(float(r[7]) > 0 for r in trial2)
+    fat = [r for r in rows[1:] if r[1] == "fatigue"]
+    assert any(int(r[8]) > 0 for r in fat) and all(r[2] == "nonlinear" for r in fat)

@@ -1,4 +1,4 @@
-"""The paper's sgnPDD2 law against updates computed by hand on a tiny grid."""
+"""exo_ilc.control.sgn_pdd2: the paper's law against updates computed by hand on a tiny grid."""
 
 import numpy as np
 import pytest

@@ -76,12 +76,12 @@ def best(out: Path, iterations: int = 10):
     """Best feasible error on weak_actuators: sequential QP on the model, margin 1."""
     import tempfile
 
-    from exo_ilc.control.constraints import ConstrainedNormOptimal
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.control.constrained import ConstrainedNormOptimal
     from exo_ilc.io import atomic_write_bytes
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
     from exo_ilc.sim.learning import run_learning
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
     from exo_ilc.sim.torque_map import ComputedTorqueMap
 
     result = {}
@@ -107,21 +107,21 @@ def best(out: Path, iterations: int = 10):
 
 
 def drift(out: Path, iterations: int = 3000):
-    from exo_ilc.control.constraints import Forgetting
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.control.wrappers import Forgetting
     from exo_ilc.io import atomic_write_bytes
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_plant
     from exo_ilc.sim.learning import run_learning
+    from exo_ilc.sim.setup import build_plant
 
     sc = load_scenario()
     ref, fb = sc.reference(), sc.feedback()
     plant = build_plant(sc, "linearized")
     result = {}
     for label, law in (
-        ("paper", sc.law()),
-        ("forgetting_0.05_20Hz", Forgetting(sc.law(), 0.05, 20.0)),
-        ("forgetting_0.1_20Hz", Forgetting(sc.law(), 0.1, 20.0)),
-        ("leakage_0.01", Forgetting(sc.law(), 0.01, mode="all")),
+        ("paper", sc.paper_law()),
+        ("forgetting_0.05_20Hz", Forgetting(sc.paper_law(), 0.05, 20.0)),
+        ("forgetting_0.1_20Hz", Forgetting(sc.paper_law(), 0.1, 20.0)),
+        ("leakage_0.01", Forgetting(sc.paper_law(), 0.01, mode="all")),
     ):
         run = run_learning(plant, law, fb, ref, iterations)
         ff = run.records["peak_abs_feedforward"]
@@ -151,11 +151,11 @@ def solvers(out: Path):
 
     from scipy.optimize import LinearConstraint, minimize
 
-    from exo_ilc.control.constraints import LiftedQP
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.control.qp import LiftedQP
     from exo_ilc.io import atomic_write_bytes
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
     from exo_ilc.sim.torque_map import ComputedTorqueMap
 
     result = {}
@@ -212,11 +212,12 @@ def figure(out: Path, iterations: str = "50"):
 
     from matplotlib.figure import Figure
 
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.report.figures import save_figure
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
     from exo_ilc.sim.learning import run_learning
-    from exo_ilc.sim.scenarios import build_law, case_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
+    from exo_ilc.sim.setup import scenario_law as build_law
     from exo_ilc.sim.torque_map import ComputedTorqueMap, torque_providers
 
     sc = case_scenario(load_scenario(), "weak_actuators")
@@ -278,10 +279,10 @@ def figure_csv(out: Path, *csv_files: str):
 
     from matplotlib.figure import Figure
 
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.report.figures import save_figure
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.sim.setup import build_arms
     from exo_ilc.sim.torque_map import torque_map_along
 
     series = {}

@@ -10,7 +10,7 @@ Figures (keys of the JSON):
   / a bare loop making the same Pinocchio calls and nothing else. Goal <= 3.
 * ``rodrigues_batch_vs_pinocchio`` -- time per state of Pinocchio called state by state
   (mass matrix, Coriolis, gravity) / time per state of the batched Rodrigues terms through the
-  compiled kernels (``exo_ilc.dynamics.kernels.terms_batch``) on 1024 states. Goal >= 1.
+  compiled kernels (``exo_ilc.dynamics.compiled.generic.terms_batch``) on 1024 states. Goal >= 1.
   ``rodrigues_single_vs_pinocchio`` is the same for one state per call; the NumPy
   ``RodriguesModel`` figures stay in the JSON for comparison.
 * ``nonlinear_compiled_speedup`` -- time in the plant, Pinocchio engine / compiled engine,
@@ -49,12 +49,13 @@ import pinocchio as pin
 from numba import njit
 
 from exo_ilc.arm import paper_arm
-from exo_ilc.dynamics import kernels
+from exo_ilc.config.scenario import load_scenario
+from exo_ilc.dynamics import compiled
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.dynamics.rodrigues import RodriguesModel
-from exo_ilc.scenario import load_scenario
 from exo_ilc.sim.learning import run_learning
-from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant
+from exo_ilc.sim.linearized import LinearizedPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.urdf import default_urdf
 
 
@@ -77,7 +78,7 @@ def baseline_linearized(scenario, iterations: int) -> np.ndarray:
     plant, sign dead band. Returns the max |e| of the last iteration.
     """
     ref = scenario.reference()
-    law = scenario.law()
+    law = scenario.paper_law()
     eta = scenario.disturbance()(ref.t)
     kp, kv = scenario.feedback().kp.tolist(), scenario.feedback().kv.tolist()
     N, n, dt = len(ref.t), ref.n, ref.dt
@@ -157,7 +158,7 @@ def bench_nonlinear(scenario, arm: ArmModel, iterations: int) -> dict:
         arm.with_scaled_masses(1.2), arm, scenario.disturbance(), engine="pinocchio"
     )
     start = time.perf_counter()
-    run_learning(plant, scenario.law(), fb, ref, iterations)
+    run_learning(plant, scenario.paper_law(), fb, ref, iterations)
     project = time.perf_counter() - start
     steps = iterations * len(ref.t)
     bare = best_of(lambda: bare_pinocchio_loop(arm, steps), 1)
@@ -170,8 +171,8 @@ def bench_rodrigues(arm: ArmModel, rod: RodriguesModel, batch: int, repeat: int)
     vs = rng.normal(size=(batch, 3))
     model, data = arm.model, arm.model.createData()
     zero = np.zeros(3)
-    packed = kernels.pack_model(arm)
-    kernels.terms_batch(packed, qs[:2], vs[:2])  # compile (or load the cache) first
+    packed = compiled.pack_model(arm)
+    compiled.terms_batch(packed, qs[:2], vs[:2])  # compile (or load the cache) first
 
     def pinocchio_loop():
         for q, v in zip(qs, vs, strict=True):
@@ -180,11 +181,11 @@ def bench_rodrigues(arm: ArmModel, rod: RodriguesModel, batch: int, repeat: int)
             pin.rnea(model, data, q, v, zero) - g
 
     def compiled_batch():
-        kernels.terms_batch(packed, qs, vs)  # A, c and g of every state, parallel over B
+        compiled.terms_batch(packed, qs, vs)  # A, c and g of every state, parallel over B
 
     def compiled_single():
         for q, v in zip(qs[:256], vs[:256], strict=True):
-            kernels.terms(packed, q, v)
+            compiled.terms(packed, q, v)
 
     def numpy_batch():
         rod.terms(qs, vs)
@@ -237,7 +238,7 @@ def _nonlinear_run(scenario, patient, nominal, engine, iterations, saturate=Fals
     )
     ref, fb = scenario.reference(), scenario.feedback()
     start = time.perf_counter()
-    run = run_learning(plant, scenario.law(), fb, ref, iterations, keep=keep)
+    run = run_learning(plant, scenario.paper_law(), fb, ref, iterations, keep=keep)
     return run, plant.seconds, time.perf_counter() - start
 
 
@@ -366,10 +367,10 @@ _COMPILE_PROBE = """
 import json, time
 import numpy as np
 from exo_ilc.arm import paper_arm
-from exo_ilc.dynamics import kernels
+from exo_ilc.dynamics import compiled
 from exo_ilc.dynamics.rigid_body import ArmModel
-from exo_ilc.scenario import load_scenario
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.config.scenario import load_scenario
+from exo_ilc.sim.nonlinear import NonlinearPlant
 
 s = load_scenario()
 s.config["run"]["duration"] = 0.2
@@ -382,7 +383,7 @@ out = {}
 calls = {
     "trial": lambda: plant.run_trial(u, ref, fb),
     "batch": lambda: plant.run_batch(u[None], ref, fb),
-    "terms": lambda: kernels.terms_batch(kernels.pack_model(nominal), ref.q, ref.qd),
+    "terms": lambda: compiled.terms_batch(compiled.pack_model(nominal), ref.q, ref.qd),
 }
 for name in PARTS:
     call = calls[name]
@@ -420,10 +421,10 @@ def bench_scaling(arm: ArmModel, lin_iter: int, nl_iter: int) -> dict:
         s.config["run"]["dt"] = dt
         ref, fb = s.reference(), s.feedback()
         lin = LinearizedPlant(3, s.disturbance())
-        t_lin = best_of(lambda: run_learning(lin, s.law(), fb, ref, lin_iter), 2)  # noqa: B023
+        t_lin = best_of(lambda: run_learning(lin, s.paper_law(), fb, ref, lin_iter), 2)  # noqa: B023
         nl = NonlinearPlant(arm.with_scaled_masses(1.2), arm, s.disturbance(), engine="pinocchio")
         start = time.perf_counter()
-        run_learning(nl, s.law(), fb, ref, nl_iter)
+        run_learning(nl, s.paper_law(), fb, ref, nl_iter)
         t_nl = time.perf_counter() - start
         out[f"{dt * 1e3:g}ms"] = {
             "samples": len(ref.t),
@@ -439,12 +440,12 @@ def dump_jax_inputs(path: str) -> None:
     """The paper trial's inputs (packed models, w, eta, gains) for benchmarks/jax_trial.py."""
     s = load_scenario()
     ref, fb = s.reference(), s.feedback()
-    nominal = kernels.pack_model(ArmModel.from_parameters(paper_arm()))
-    patient = kernels.pack_model(ArmModel.from_parameters(paper_arm().scaled(mass_factor=1.2)))
+    nominal = compiled.pack_model(ArmModel.from_parameters(paper_arm()))
+    patient = compiled.pack_model(ArmModel.from_parameters(paper_arm().scaled(mass_factor=1.2)))
     eta = s.disturbance()(ref.t)
     w = fb.kp * ref.q + fb.kv * ref.qd
     args = (w, fb.kp, fb.kv, eta, None, None, ref.q[0], ref.qd[0], ref.dt, 1e3, 1e4)
-    out = kernels.trial(nominal, patient, *args)
+    out = compiled.trial(nominal, patient, *args)
     np.savez(path, Fn=nominal[0], Gn=nominal[1], Fp=patient[0], Gp=patient[1], w=w, eta=eta,
              kp=fb.kp, kv=fb.kv, q0=ref.q[0], qd0=ref.qd[0], dt=ref.dt, Q=out[0])  # fmt: skip
 

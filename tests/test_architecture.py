@@ -112,3 +112,16 @@ def test_the_control_layer_never_imports_pinocchio_or_the_simulation():
                     assert not mod.startswith(("pinocchio", "exo_ilc.sim", "exo_ilc.dynamics")), (
                         f"{name} imports {mod}"
                     )
+
+
+def test_no_private_name_is_imported_from_another_module():
+    crossing = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("exo_ilc"):
+                crossing += [
+                    f"{name} imports {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")
+                ]
+    assert not crossing, crossing

@@ -144,7 +144,7 @@ import os, signal, sys
 from pathlib import Path
 from exo_ilc.cli import main
 from exo_ilc.control.sgn_pdd2 import SgnPDD2
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 
 mode, flag, calls = sys.argv[1], Path(sys.argv[2]), {"trial": 0, "update": 0}
 run_trial, update = NonlinearPlant.run_trial, SgnPDD2.update

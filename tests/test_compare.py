@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS as SCENARIOS
-from exo_ilc.scenario import load_scenario
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.sim.compare import COMPARE_COLUMNS, compare, compare_csv, run_case
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))

@@ -15,13 +15,13 @@ import pinocchio as pin
 import pytest
 
 from exo_ilc.arm import paper_arm
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.dynamics import compiled
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged, UnsupportedChainError
-from exo_ilc.scenario import load_scenario
-from exo_ilc.sim.experiment import build_arms, build_plant
 from exo_ilc.sim.learning import run_learning
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
+from exo_ilc.sim.setup import build_arms, build_plant
 
 WEAK = np.array([4.0, 3.5, 1.1])  # N m: the paper motion needs more, so torques clip
 
@@ -69,7 +69,7 @@ def _run(plant_arm, nominal, scenario, engine, saturate, iterations):
         engine=engine,
     )
     keep = range(1, iterations + 1)
-    return run_learning(plant, scenario.law(), scenario.feedback(), scenario.reference(),
+    return run_learning(plant, scenario.paper_law(), scenario.feedback(), scenario.reference(),
                         iterations, keep=keep)  # fmt: skip
 
 

@@ -12,7 +12,7 @@ def test_shipped_scenario_holds_the_papers_numbers():
     c = s.config
     assert c["run"]["iterations"] == 100 and c["run"]["duration"] == 5.0
     assert c["feedback"]["kp"] == [10.0, 25.0, 2.0] and c["feedback"]["kv"] == [4.6, 15.0, 6.0]
-    law = s.law()
+    law = s.paper_law()
     assert law.M[0].values == (0.001, 0.005, 0.09)
     assert law.M1[0].thresholds == (0.1, 0.2, 0.5)
     eta = s.disturbance()(np.array([0.0, 2.0]))
@@ -28,7 +28,7 @@ def test_override_key_by_key(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text('[run]\niterations = 7\n[law]\nbase = "feedforward"\n')
     s = load_scenario(p)
-    assert s.iterations == 7 and s.law().options.base == "feedforward"
+    assert s.iterations == 7 and s.paper_law().options.base == "feedforward"
     assert s.config["run"]["dt"] == 0.001  # untouched keys keep the paper's values
 
 

@@ -15,7 +15,7 @@ from exo_ilc.control.wrappers import AntiWindup
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.reference import Reference
 from exo_ilc.sim.learning import run_learning
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.torque_map import ComputedTorqueMap, FatigueSchedule
 from exo_ilc.urdf import default_urdf
 

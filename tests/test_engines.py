@@ -20,10 +20,10 @@ import pinocchio as pin
 import pytest
 
 from exo_ilc.arm import paper_arm
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.dynamics import compiled
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.reference import Reference
-from exo_ilc.scenario import load_scenario
 from exo_ilc.sim.engines.pinocchio import pinocchio_trial
 from exo_ilc.sim.engines.reference import reference_trial
 from exo_ilc.sim.nonlinear import NonlinearPlant

@@ -14,12 +14,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from exo_ilc.config.robustness import case_scenario
+from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.base import TrialData
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.report.assistance import ASSISTANCE_COLUMNS, assistance_csv, assistance_metrics
-from exo_ilc.scenario import Scenario, load_scenario
 from exo_ilc.sim.compare import CaseResult
-from exo_ilc.sim.experiment import build_arms, build_plant
 from exo_ilc.sim.human import (
     Patient,
     PatientParams,
@@ -30,7 +30,8 @@ from exo_ilc.sim.human import (
 )
 from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.providers import law_providers
-from exo_ilc.sim.scenarios import build_law, case_scenario, learning_options
+from exo_ilc.sim.setup import build_arms, build_plant, learning_options
+from exo_ilc.sim.setup import scenario_law as build_law
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from exo_ilc.dynamics.identification import (
 from exo_ilc.dynamics.rigid_body import ArmModel, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 
 FB = PDFeedback([10.0, 25.0, 2.0], [4.6, 15.0, 6.0])
 REF = Reference.quintic([np.pi / 2, np.pi / 4, np.pi / 6], duration=1.0)

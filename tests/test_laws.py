@@ -10,7 +10,7 @@ from exo_ilc.control.lifted import lifted_closed_loop
 from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import LinearizedPlant
+from exo_ilc.sim.linearized import LinearizedPlant
 
 T = np.arange(5) * 0.1
 E = np.array([0.0, 1.0, -2.0, 3.0, 0.5])

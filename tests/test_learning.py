@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_ilc.scenario import load_scenario
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.sim.learning import _records, run_learning
-from exo_ilc.sim.plants import LinearizedPlant
+from exo_ilc.sim.linearized import LinearizedPlant
 
 
 def _numpy(e, u, u_ff, u_next):
@@ -44,7 +44,7 @@ def test_run_records_match_the_kept_trials():
     scenario = load_scenario(None)
     ref = scenario.reference()
     plant = LinearizedPlant(3, scenario.disturbance())
-    run = run_learning(plant, scenario.law(), scenario.feedback(), ref, 4, keep=range(1, 5))
+    run = run_learning(plant, scenario.paper_law(), scenario.feedback(), ref, 4, keep=range(1, 5))
     for k, data in run.trials.items():
         e = data.q_ref - data.q
         np.testing.assert_allclose(run.records["max_abs_error"][k - 1], np.abs(e).max(axis=0))

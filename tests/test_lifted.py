@@ -11,7 +11,7 @@ from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.disturbance import PAPER_DISTURBANCE
 from exo_ilc.reference import Reference
 from exo_ilc.sim.learning import run_learning
-from exo_ilc.sim.plants import LinearizedPlant
+from exo_ilc.sim.linearized import LinearizedPlant
 
 FB = PDFeedback([10.0, 25.0, 2.0], [4.6, 15.0, 6.0])
 REF = Reference.quintic([np.pi / 2, np.pi / 4, np.pi / 6], 2.0, 1e-3)

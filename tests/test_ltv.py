@@ -15,7 +15,7 @@ from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 
 FB = PDFeedback([10.0, 25.0, 2.0], [4.6, 15.0, 6.0])
 

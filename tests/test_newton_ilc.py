@@ -74,9 +74,9 @@ def test_adaptive_computed_torque_hands_the_identified_arm_to_the_plant():
 def test_model_based_laws_take_the_learned_model_through_one_interface(tmp_path):
     """NormOptimal, Gradient and InverseModel accept the provider; NormOptimal's step on
     it equals one Newton step (no inner iterations)."""
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = case_scenario(load_scenario(), "mass_mismatch")
     scenario.config["run"]["duration"] = 0.5
@@ -107,9 +107,9 @@ def test_model_based_laws_take_the_learned_model_through_one_interface(tmp_path)
 def test_a_trial_without_torques_is_refused(tmp_path):
     from dataclasses import replace
 
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = case_scenario(load_scenario(), "mass_mismatch")
     scenario.config["run"]["duration"] = 0.2
@@ -232,9 +232,9 @@ def test_the_patient_models_inverse_is_its_inverse_dynamics_along_the_reference(
     """With the controller's model equal to the patient's, the inverse is qdd_d - eta
     exactly; with the nominal controller, the model's rollout at the inverse tracks the
     reference to the sampling error (far below the trial's own error)."""
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = case_scenario(load_scenario(), "mass_mismatch")
     scenario.config["run"]["duration"] = 0.5
@@ -285,9 +285,9 @@ def test_the_trust_test_on_identifications(tmp_path):
     6.7-15 with fits of 1e-4-0.12; a voluntary torque 33-110 with fits of 0.56 and more)."""
     from dataclasses import replace
 
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
-    from exo_ilc.sim.scenarios import case_scenario
+    from exo_ilc.config.robustness import case_scenario
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = case_scenario(load_scenario(), "mass_mismatch")
     scenario.config["run"]["duration"] = 0.2
@@ -338,7 +338,7 @@ def test_the_unconstrained_qp_step_is_the_riccati_step():
     lifted, e, fb, _ = _random_ltv(1)
     law = NewtonILC(lambda trial: None, r=1e-6, torque_map=lambda t: None, feedback=fb)
     law._qp = None
-    from exo_ilc.control.constraints import LiftedQP
+    from exo_ilc.control.qp import LiftedQP
 
     law._qp = LiftedQP(
         fb, 0.01, lifted.N, q=1.0, r=1e-6, coupled=True, eps_abs=1e-10, eps_rel=1e-10
@@ -353,7 +353,8 @@ def test_the_constrained_step_keeps_the_torques_and_is_the_dense_qps_optimum():
     """With active limits: the predicted torques within margin x limit, and the step is
     the optimum of the same QP in du alone, built densely (P, torque rows) and solved by
     scipy (SLSQP), to the solvers' accuracy."""
-    from exo_ilc.control.constraints import LiftedQP, TorqueMap
+    from exo_ilc.control.qp import LiftedQP
+    from exo_ilc.control.torque_limits import TorqueMap
 
     lifted, e, fb, rng = _random_ltv(2)
     N, n = lifted.N, lifted.n
@@ -426,7 +427,7 @@ def test_limit_aware_newton_ilc_stays_within_the_limits_on_the_real_arm():
     from exo_ilc.dynamics.rigid_body import ArmModel
     from exo_ilc.reference import Reference
     from exo_ilc.sim.learning import run_learning
-    from exo_ilc.sim.plants import NonlinearPlant
+    from exo_ilc.sim.nonlinear import NonlinearPlant
     from exo_ilc.sim.torque_map import ComputedTorqueMap
     from exo_ilc.urdf import default_urdf
 
@@ -456,8 +457,7 @@ def test_the_registry_builds_the_limit_aware_law_only_with_a_torque_map():
     """constrained_newton_ilc: the QP step with the scenario's torque map, newton_ilc's step
     without one; the sim layer does not wrap it in anti-windup (it plans within the limits)."""
     from exo_ilc.control.base import PDFeedback
-    from exo_ilc.control.registry import LawContext, make_law
-    from exo_ilc.sim.scenarios import SELF_LIMITING_LAWS
+    from exo_ilc.control.registry import SELF_LIMITING_LAWS, LawContext, make_law
 
     fb = PDFeedback([10.0, 25.0, 2.0], [4.6, 15.0, 6.0])
     providers = {"patient_model": lambda feedback, adaptive=False: lambda trial: None}

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.jobs import paper_job
 from exo_ilc.report.metrics import METRICS_COLUMNS
-from exo_ilc.scenario import load_scenario
 from exo_ilc.sim.experiment import run_scenario
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
@@ -108,7 +108,7 @@ def test_option_study_runs_every_combination(tmp_path):
     rows = ambiguity_study(s, progress=False)
     assert len(rows) == 2 ** len(STUDY_OPTIONS)
     assert len({tuple(r[k] for k in STUDY_OPTIONS) for r in rows}) == len(rows)
-    text = study_markdown(rows, s.law().options, s.tolerance)
+    text = study_markdown(rows, s.paper_law().options, s.tolerance)
     assert "| base | total |" in text and "Default combination" in text
 
 
@@ -162,7 +162,7 @@ def test_ctrl_c_keeps_what_was_done(tmp_path):
 
 def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
     """--engine sets nonlinear.engine (recorded in run.json) and the two engines give the
-    same errors (the compiled kernels are checked against Pinocchio in test_kernels.py)."""
+    same errors (the compiled kernels are checked against Pinocchio in test_compiled_kernels.py)."""
     rows = {}
     for engine in ("pinocchio", "compiled"):
         out = tmp_path / engine

@@ -4,14 +4,16 @@ Pinocchio arm against the linearized loop."""
 import numpy as np
 import pytest
 
+from exo_ilc.config.scenario import load_scenario
 from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback
 from exo_ilc.disturbance import PAPER_DISTURBANCE
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.scenario import load_scenario
 from exo_ilc.sim.learning import run_learning
-from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, StateBound
+from exo_ilc.sim.linearized import LinearizedPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
+from exo_ilc.sim.plant import StateBound
 
 from .conftest import ARM_URDF
 

@@ -16,7 +16,7 @@ from exo_ilc.control.torque_limits import TorqueMap
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import NonlinearPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.torque_map import ComputedTorqueMap
 from exo_ilc.urdf import default_urdf
 

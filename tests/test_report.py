@@ -26,7 +26,7 @@ def run():
     scenario = exo_ilc.load_scenario()
     ref = exo_ilc.Reference.quintic([0.3, 0.2, 0.1], duration=0.5, dt=0.005)
     plant = exo_ilc.LinearizedPlant(3, scenario.disturbance())
-    return exo_ilc.run_learning(plant, scenario.law(), scenario.feedback(), ref, ITERATIONS)
+    return exo_ilc.run_learning(plant, scenario.paper_law(), scenario.feedback(), ref, ITERATIONS)
 
 
 def _figures(run):

@@ -19,11 +19,11 @@ import numpy as np
 import psutil
 import pytest
 
-from exo_ilc.scenario import load_scenario
+from exo_ilc.config.scenario import load_scenario
+from exo_ilc.parallel.runner import Task, TaskStore, run_tasks
 from exo_ilc.sim.cohort import CohortSettings, cohort_tasks, run_cohort
 from exo_ilc.sim.compare import compare
 from exo_ilc.sim.patients import VirtualPatient, draw_patients
-from exo_ilc.sim.runner import Task, TaskStore, run_tasks
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 BIN = Path(sys.executable).parent

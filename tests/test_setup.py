@@ -9,7 +9,7 @@ import pytest
 
 from exo_ilc.config.robustness import case_scenario
 from exo_ilc.config.scenario import load_scenario
-from exo_ilc.control.constraints import AntiWindup, Forgetting
+from exo_ilc.control.wrappers import AntiWindup, Forgetting
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.sim.compare import run_case
 from exo_ilc.sim.learning import StopReason

@@ -33,11 +33,11 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed arguments.
     """
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.control.analysis import analyze
     from exo_ilc.control.lifted import lifted_closed_loop
     from exo_ilc.control.registry import LINEAR_LAWS
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.scenarios import build_law
+    from exo_ilc.sim.setup import scenario_law as build_law
 
     scenario = load_scenario(args.config)
     ref, fb = scenario.reference(), scenario.feedback()

@@ -72,9 +72,9 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed command-line arguments.
     """
+    from exo_ilc.config.scenario import load_run_scenario
     from exo_ilc.control.registry import LAWS
     from exo_ilc.interrupt import deferred_signals, exit_code
-    from exo_ilc.scenario import load_run_scenario
     from exo_ilc.sim.cohort import DEFAULT_LAWS, run_cohort
     from exo_ilc.sim.patients import Population
 

@@ -57,12 +57,12 @@ def run(args) -> int:
     import tempfile
 
     from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS
+    from exo_ilc.config.scenario import load_run_scenario
     from exo_ilc.control.registry import LAWS
     from exo_ilc.interrupt import deferred_signals, received
     from exo_ilc.io import atomic_write_bytes, open_run_folder
     from exo_ilc.report.assistance import write_assistance
     from exo_ilc.report.figures import fig_compare, save_figure
-    from exo_ilc.scenario import load_run_scenario
     from exo_ilc.sim.compare import compare, compare_csv, compare_iterations_csv
 
     laws = common.names(args.laws, LAWS, "--laws")

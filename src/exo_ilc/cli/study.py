@@ -37,9 +37,9 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed arguments.
     """
+    from exo_ilc.config.scenario import load_run_scenario
     from exo_ilc.interrupt import deferred_signals, received
     from exo_ilc.io import atomic_write_bytes, open_run_folder
-    from exo_ilc.scenario import load_run_scenario
     from exo_ilc.sim.study import ambiguity_study, study_csv, study_markdown
 
     scenario = load_run_scenario(
@@ -54,7 +54,7 @@ def run(args) -> int:
         raise ExoIlcInputError("study: no combination completed an iteration")
     with deferred_signals():
         atomic_write_bytes(out / "study.csv", study_csv(rows).encode())
-        text = study_markdown(rows, scenario.law().options, scenario.tolerance)
+        text = study_markdown(rows, scenario.paper_law().options, scenario.tolerance)
         atomic_write_bytes(out / "study.md", text.encode())
         folder.finish([out / "study.csv", out / "study.md"])
     print(text)

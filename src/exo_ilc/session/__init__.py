@@ -11,7 +11,7 @@
 * :mod:`exo_ilc.session.session` -- :class:`~exo_ilc.session.session.Session`: create, add
   trials, status, the next feedforward;
 * :mod:`exo_ilc.session.watch` -- process trial files as the exoskeleton drops them;
-* :mod:`exo_ilc.session.cli` -- ``exo-ilc session new | add | status | watch``.
+* the command line is :mod:`exo_ilc.cli.session` (``exo-ilc session new | add | status | watch``).
 
 The file contract is described in ``docs/session.md``.
 """

@@ -2,7 +2,7 @@
 
 One task is one learning law on one patient (:mod:`exo_ilc.sim.patients`): the scenario (the
 paper's by default) with that patient's nominal model and true arm on the nonlinear plant,
-K trials. Tasks run through :mod:`exo_ilc.sim.runner` (serially, on a local Dask cluster or on
+K trials. Tasks run through :mod:`exo_ilc.parallel.runner` (serially, on a local Dask cluster or on
 an existing one); each result is stored in ``DIR/tasks/`` as it arrives, and ``cohort.csv`` is
 assembled from the stored results, in patient and law order -- so it is the same whatever ran
 where, and ``--resume`` computes only what is missing.
@@ -26,6 +26,7 @@ from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
+from exo_ilc.parallel.runner import RunOutcome, Task, TaskStore, run_tasks
 from exo_ilc.report.cohort_tables import (
     CSV_HEAD,
     CSV_TAIL,
@@ -36,7 +37,6 @@ from exo_ilc.report.cohort_tables import (
 )
 from exo_ilc.sim.mismatch import gain_mismatch, torque_mismatch
 from exo_ilc.sim.patients import Population, VirtualPatient, draw_patients
-from exo_ilc.sim.runner import RunOutcome, Task, TaskStore, run_tasks
 from exo_ilc.sim.setup import setup_run
 
 # cohort.csv's columns, writer, reader and tables (exo_ilc.report.cohort_tables) and the
@@ -190,7 +190,7 @@ def task_key(patient: int, law: str) -> str:
 
 
 def cohort_tasks(patients: Sequence[VirtualPatient], laws: Sequence[str], settings: CohortSettings):
-    """One :class:`~exo_ilc.sim.runner.Task` per patient and law, patient-major.
+    """One :class:`~exo_ilc.parallel.runner.Task` per patient and law, patient-major.
 
     Parameters
     ----------
@@ -310,7 +310,7 @@ def run_cohort(
     seed : int
         Cohort seed.
     workers, scheduler
-        Where tasks run (see :func:`exo_ilc.sim.runner.run_tasks`).
+        Where tasks run (see :func:`exo_ilc.parallel.runner.run_tasks`).
     resume : bool
         Keep the results stored in ``out`` by an earlier run with the same settings and
         compute only the missing tasks; without it, stored results are discarded first.
@@ -322,7 +322,7 @@ def run_cohort(
     base_dir : str, optional
         Folder the scenario's relative file names are resolved from.
     serial : bool, optional
-        See :func:`~exo_ilc.sim.runner.run_tasks` (False: a 1-worker local cluster for
+        See :func:`~exo_ilc.parallel.runner.run_tasks` (False: a 1-worker local cluster for
         ``workers=1``).
 
     Returns

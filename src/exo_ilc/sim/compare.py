@@ -18,8 +18,8 @@ from exo_ilc.config.checks import check_names
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS, case_scenario
 from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import LAWS
+from exo_ilc.parallel.runner import Task, run_tasks
 from exo_ilc.sim.learning import LearningRun
-from exo_ilc.sim.runner import Task, run_tasks
 from exo_ilc.sim.setup import setup_run
 
 __all__ = [
@@ -204,7 +204,7 @@ def compare(
     scheduler: str | None = None,
     anti_windup: str | None = None,
 ) -> list[CaseResult]:
-    """Run every law on every scenario, through :func:`exo_ilc.sim.runner.run_tasks`.
+    """Run every law on every scenario, through :func:`exo_ilc.parallel.runner.run_tasks`.
 
     Parameters
     ----------

@@ -171,7 +171,7 @@ def check_feasibility(
     if u_ff is not None:
         if feedback is None:
             raise ExoIlcInputError("checking a feedforward needs the feedback gains")
-        from exo_ilc.sim.plants import LinearizedPlant
+        from exo_ilc.sim.linearized import LinearizedPlant
 
         u_ff = np.asarray(u_ff, float)
         data = LinearizedPlant(arm.nq).run_trial(u_ff, reference, feedback, eta=eta).data

@@ -18,7 +18,7 @@ from tqdm import tqdm
 from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import Plant
+from exo_ilc.sim.plant import Plant
 
 __all__ = ["LearningRun", "StopReason", "run_learning", "RECORD_KEYS"]
 

@@ -1,7 +1,7 @@
 """A patient the model did not make: MyoSuite's musculoskeletal arm as a plant.
 
-:class:`MusculoskeletalPlant` runs a trial like :class:`~exo_ilc.sim.plants.NonlinearPlant`
-(same ``run_trial``, same :class:`~exo_ilc.sim.plants.TrialResult`), on MyoSuite's
+:class:`MusculoskeletalPlant` runs a trial like :class:`~exo_ilc.sim.nonlinear.NonlinearPlant`
+(same ``run_trial``, same :class:`~exo_ilc.sim.plant.TrialResult`), on MyoSuite's
 ``myoarm_r`` (MoBL-ARMS in MuJoCo: 63 muscles, a shoulder girdle that follows elevation,
 joint damping) coupled to the exoskeleton's q1 (abduction), q2 (flexion), q3 (elbow):
 
@@ -147,7 +147,7 @@ class MusculoskeletalPlant(Plant):
     model : mujoco.MjModel
         This plant's copy of the compiled model.
     disturbance, bound, saturate, effort_limit
-        As on :class:`~exo_ilc.sim.plants.NonlinearPlant`.
+        As on :class:`~exo_ilc.sim.nonlinear.NonlinearPlant`.
 
     Notes
     -----
@@ -318,7 +318,7 @@ class MusculoskeletalPlant(Plant):
         """One trial of the MyoArm under the exoskeleton's computed-torque loop.
 
         Overrides :meth:`Plant.run_trial`, with the patient's torque as an extra input (as
-        :meth:`~exo_ilc.sim.plants.NonlinearPlant.run_trial`).
+        :meth:`~exo_ilc.sim.nonlinear.NonlinearPlant.run_trial`).
 
         Parameters
         ----------

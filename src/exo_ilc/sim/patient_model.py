@@ -44,7 +44,8 @@ from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
-from exo_ilc.sim.plants import NonlinearPlant, StateBound
+from exo_ilc.sim.nonlinear import NonlinearPlant
+from exo_ilc.sim.plant import StateBound
 
 __all__ = ["PatientModelOptions", "PatientModel"]
 

@@ -26,7 +26,7 @@ from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import reference_torque_map
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
-from exo_ilc.sim.plants import Plant
+from exo_ilc.sim.plant import Plant
 from exo_ilc.sim.torque_map import FatigueSchedule, torque_providers
 
 __all__ = ["law_providers"]

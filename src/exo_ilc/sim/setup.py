@@ -33,8 +33,10 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import patient_from_config
 from exo_ilc.sim.learning import LearningRun, StopReason, run_learning
+from exo_ilc.sim.linearized import LinearizedPlant
+from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.patient_model import PatientModelOptions
-from exo_ilc.sim.plants import LinearizedPlant, NonlinearPlant, Plant, StateBound
+from exo_ilc.sim.plant import Plant, StateBound
 from exo_ilc.sim.providers import law_providers
 
 __all__ = [

@@ -16,7 +16,7 @@ import numpy as np
 
 from exo_ilc.config.scenario import Scenario
 from exo_ilc.control.sgn_pdd2 import SgnPDD2Options
-from exo_ilc.sim.runner import Task, run_tasks
+from exo_ilc.parallel.runner import Task, run_tasks
 from exo_ilc.sim.setup import setup_run
 
 __all__ = ["ambiguity_study", "study_csv", "study_markdown", "STUDY_OPTIONS"]
@@ -74,7 +74,7 @@ def ambiguity_study(
         A progress bar counting finished combinations.
     workers : int, optional
         1 (default): serially in this process; otherwise the size of a local Dask cluster
-        (None: all cores). See :func:`exo_ilc.sim.runner.run_tasks`.
+        (None: all cores). See :func:`exo_ilc.parallel.runner.run_tasks`.
     scheduler : str, optional
         Address of an existing Dask scheduler instead.
 

@@ -1,11 +1,11 @@
 """The computed-torque map along a trial, from Pinocchio, for the constrained laws.
 
 :class:`ComputedTorqueMap` is the callable a constrained law
-(:class:`~exo_ilc.control.constraints.ConstrainedNormOptimal`, the ``project`` mode of
-:class:`~exo_ilc.control.constraints.AntiWindup`) is handed: ``tmap(trial)`` evaluates
+(:class:`~exo_ilc.control.constrained.ConstrainedNormOptimal`, the ``project`` mode of
+:class:`~exo_ilc.control.wrappers.AntiWindup`) is handed: ``tmap(trial)`` evaluates
 ``Â(q_k)`` (CRBA) and ``n̂(q_k, qd_k)`` (RNEA) of the controller's nominal model at every
 sample of the trial just run and returns them with the torque limits of the next trial, as a
-:class:`~exo_ilc.control.constraints.TorqueMap`. The control layer never sees Pinocchio.
+:class:`~exo_ilc.control.torque_limits.TorqueMap`. The control layer never sees Pinocchio.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_ilc.control.base import TrialData
-from exo_ilc.control.constraints import TorqueMap
+from exo_ilc.control.torque_limits import TorqueMap
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 
@@ -172,7 +172,7 @@ def torque_providers(arms, plant, fatigue: FatigueSchedule | None = None) -> dic
     arms : ScenarioArms
         The controller's nominal model is ``arms.nominal``.
     plant : Plant
-        A :class:`~exo_ilc.sim.plants.NonlinearPlant` with ``saturate`` set, or any other
+        A :class:`~exo_ilc.sim.nonlinear.NonlinearPlant` with ``saturate`` set, or any other
         plant (no provider).
     fatigue : FatigueSchedule, optional
         Falling limits: the map carries the next trial's.

@@ -43,3 +43,14 @@ def test_dynamics_along_refuse_mismatched_samples_in_one_line():
         forward_dynamics_along(arm, z, z, np.zeros((9, 3)))
     with pytest.raises(ExoIlcInputError, match="numeric"):
         inverse_dynamics_along(arm, z, z, [["a"] * 3] * 10)
+
+
+@pytest.mark.parametrize("func", ["inverse_dynamics", "forward_dynamics", "computed_torque"])
+def test_an_overflowing_input_is_one_line_not_nan(func):
+    import exo_ilc
+    from exo_ilc.errors import ExoIlcInputError
+
+    arm = exo_ilc.ArmModel.from_parameters(exo_ilc.paper_arm())
+    f = getattr(exo_ilc, func)
+    with pytest.raises(ExoIlcInputError, match=f"^{func}: the result is not finite"):
+        f(arm, arm.workspace(), np.zeros(3), np.zeros(3), np.full(3, 1e308))

@@ -193,6 +193,15 @@ def _vec(arm: ArmModel, x, name: str, func: str = "") -> np.ndarray:
     return b[0]
 
 
+def _finite(out: np.ndarray, func: str) -> np.ndarray:
+    """``out``, or one line saying the result overflowed (inputs too large to have a meaning)."""
+    if not np.all(np.isfinite(out)):
+        raise ExoIlcInputError(
+            f"{func}: the result is not finite (an input is too large: the arithmetic overflowed)"
+        )
+    return out
+
+
 def mass_matrix(arm: ArmModel, data: pin.Data, q) -> np.ndarray:
     """Joint-space inertia matrix A(q) by CRBA, symmetric.
 
@@ -270,13 +279,14 @@ def inverse_dynamics(arm: ArmModel, data: pin.Data, q, qd, qdd) -> np.ndarray:
     (n,) array
         Joint torques tau (N m).
     """
-    return pin.rnea(
+    tau = pin.rnea(
         arm.model,
         data,
         _vec(arm, q, "q", "inverse_dynamics"),
         _vec(arm, qd, "qd", "inverse_dynamics"),
         _vec(arm, qdd, "qdd", "inverse_dynamics"),
     )
+    return _finite(tau, "inverse_dynamics")
 
 
 def forward_dynamics(arm: ArmModel, data: pin.Data, q, qd, tau) -> np.ndarray:
@@ -297,13 +307,14 @@ def forward_dynamics(arm: ArmModel, data: pin.Data, q, qd, tau) -> np.ndarray:
     (n,) array
         Joint accelerations qdd (rad/s^2).
     """
-    return pin.aba(
+    qdd = pin.aba(
         arm.model,
         data,
         _vec(arm, q, "q", "forward_dynamics"),
         _vec(arm, qd, "qd", "forward_dynamics"),
         _vec(arm, tau, "tau", "forward_dynamics"),
     )
+    return _finite(qdd, "forward_dynamics")
 
 
 def computed_torque(arm: ArmModel, data: pin.Data, q, qd, u) -> np.ndarray:
@@ -329,7 +340,8 @@ def computed_torque(arm: ArmModel, data: pin.Data, q, qd, u) -> np.ndarray:
     One RNEA call evaluates ``A(q) u + n(q, qd)`` without forming A.
     """
     q, qd = _vec(arm, q, "q", "computed_torque"), _vec(arm, qd, "qd", "computed_torque")
-    return pin.rnea(arm.model, data, q, qd, _vec(arm, u, "u", "computed_torque"))
+    tau = pin.rnea(arm.model, data, q, qd, _vec(arm, u, "u", "computed_torque"))
+    return _finite(tau, "computed_torque")
 
 
 def _along(model, q, qd, x, names: tuple[str, str, str], func: str) -> tuple:

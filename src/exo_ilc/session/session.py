@@ -10,24 +10,20 @@ What ``next_feedforward.csv`` holds, on the reference's time grid ``t_k``:
 * ``u_ff1..3`` (rad/s^2): the learned outer-loop input of eq. (12), the open-loop part of
   ``u = u_ff + Kp e + Kv ed``;
 * ``tau_ff1..3`` (N m): the torque this feedforward implies along the reference through the
-  session's model of the arm (the nominal model of eq. 9)::
-
-      tau_ff(t_k) = A^(q_d(t_k)) u_ff(t_k) + n^(q_d(t_k), qd_d(t_k))
-
-  i.e. the computed torque of eq. (9) evaluated *on* the reference, where e = ed = 0 and the
-  PD feedback is zero (one RNEA call per sample of the nominal model). It includes gravity and
-  the Coriolis terms of the reference motion.
+  session's model of the arm (:meth:`Session.tau_ff`, eq. 9 where the PD feedback is zero).
 
 Safety (:class:`SessionLimits`): a trial whose worst max |e| is more than ``growth_factor``
 times that of the best trial so far (and above ``growth_floor``), or whose update's tau_ff
 exceeds the effort limits, does not advance the session: ``next_feedforward.csv`` becomes the
 feedforward the best trial ran, and the trial's record says why.
 
-A law is called on the newest trial only (every law of the registry is a function of the
-trial just run); a law that needs the whole history or a model of the arm gets it through
-providers (``LawContext.providers``): the session supplies ``"session_trials"`` (a callable
-returning every stored trial as :class:`~exo_ilc.control.base.TrialData`, oldest first) and
-passes on any providers given to :meth:`Session.open` / :meth:`Session.create`.
+A law is called on the newest trial only; a law that needs the history or a model of the arm
+gets it through providers (``LawContext.providers``): ``"session_trials"`` returns the trials
+the law learns from (accepted and not excluded, oldest first), then the providers given to
+:meth:`Session.open` / :meth:`Session.create`. A rejected trial and a trial the therapist
+excludes (:meth:`Session.exclude`) never enter the identification or the law's memory: a law
+that saw one is rebuilt from the others. One :class:`Session` object keeps its law between
+adds (a server's warm law) as long as no other process changed the session.
 """
 
 from __future__ import annotations
@@ -100,9 +96,8 @@ class _Incoming:
 class Session:
     """One patient's session in a folder: recorded trials in, the next feedforward out.
 
-    Create one with :meth:`create`, open an existing one with :meth:`open`. Every method
-    takes the folder's lock for its duration (other processes may use the session between
-    two calls) and re-reads the records, which are the only state.
+    Create one with :meth:`create`, open one with :meth:`open`. Every method takes the
+    folder's lock and re-reads the records (the only state; others may add in between).
 
     Parameters
     ----------
@@ -130,10 +125,7 @@ class Session:
             raise ExoIlcInputError(f"{self.store.meta_path}: damaged key 'limits': {exc}") from None
         self.wait = wait
         self._providers = providers
-        self._reference = None
-        self._model = None
-        self._law = None
-        self._scenario = None
+        self._reference = self._model = self._law = self._law_seen = self._scenario = None
 
     @classmethod
     def from_parts(cls, store, meta, limits, wait, providers, model) -> Session:
@@ -157,8 +149,8 @@ class Session:
         session = cls.__new__(cls)
         session.store, session.root, session.meta = store, store.root, meta
         session.limits, session.wait, session._providers = limits, float(wait), providers
-        session._reference, session._model, session._law = None, model, None
-        session._scenario = None
+        session._reference = session._law = session._law_seen = session._scenario = None
+        session._model = model
         return session
 
     # ------------------------------------------------------------------ creation
@@ -195,7 +187,7 @@ class Session:
         providers=None,
         wait: float = LOCK_WAIT,
     ) -> Session:
-        """Create a session folder and its first ``next_feedforward.csv``.
+        """Create a session folder and its first ``next_feedforward.csv`` (``docs/session.md``).
 
         Everything is read and checked before the folder is touched
         (:func:`~exo_ilc.session.create.plan_session`).
@@ -205,23 +197,15 @@ class Session:
         root : path-like
             A folder that does not exist yet or is empty.
         reference : path-like
-            ``t,q1,q2,q3`` CSV (s, rad; with that header or without one) or OpenSim
-            ``.mot``/``.sto`` (see :func:`exo_ilc.io.read_reference_file`). Its time is
-            shifted to start at 0; it must be uniformly sampled (steps equal to 1e-6 relative)
-            and hold at most :data:`exo_ilc.io.MAX_SAMPLES` samples, on its own grid and
-            after ``dt``.
+            ``t,q1,q2,q3`` CSV or OpenSim ``.mot``/``.sto`` (``exo_ilc.io.read_reference_file``).
         law : str, optional
-            A law of the registry. Default: the config file's ``[law] type`` when the file
-            sets it, else :data:`DEFAULT_LAW`.
+            A law of the registry (default: the config's ``[law] type``, else DEFAULT_LAW).
         config : path-like, optional
-            Scenario TOML overriding the paper's (PD gains ``[feedback]``, the law's gains
-            ``[law.params]`` and schedules, ``[run] tolerance``, ``[arm]``,
-            ``[nonlinear] effort_limit``).
+            Scenario TOML overriding the paper's.
         urdf : path-like, optional
             The patient's arm; copied into the session with its meshes.
         body_mass, height, sex : optional
-            Instead of ``urdf``: the anthropometric arm (Winter's table, de Leva's with
-            ``sex``); unset values come from the config's ``[arm]``.
+            Instead of ``urdf``: the anthropometric arm.
         columns : sequence of three str, optional
             OpenSim columns for q1, q2, q3 (``-name`` flips a sign).
         dt : float, optional
@@ -305,7 +289,7 @@ class Session:
     def providers(self) -> dict:
         """The providers handed to the law.
 
-        ``session_trials`` (every stored trial, oldest first), then
+        ``session_trials`` (the trials the law learns from, :meth:`trials`), then
         :func:`default_providers` of this session, then the ones given to :meth:`open` /
         :meth:`create` (which win on a name clash).
         """
@@ -334,10 +318,8 @@ class Session:
                 self.providers(),
                 reference=ref,
             )
-            same = np.array_equal(fb.kp, self.feedback.kp) and np.array_equal(
-                fb.kv, self.feedback.kv
-            )
-            if not same:
+            mine = self.feedback
+            if not (np.array_equal(fb.kp, mine.kp) and np.array_equal(fb.kv, mine.kv)):
                 raise ExoIlcInputError(
                     f"law {self.law_name!r} runs with other feedback gains than the scenario's; "
                     "a session needs the exoskeleton's own PD gains"
@@ -351,20 +333,12 @@ class Session:
         return float(tol) if tol is not None else self.scenario.tolerance
 
     def tau_ff(self, u_ff) -> np.ndarray:
-        """Torque a feedforward implies along the reference through the session's model.
-
-        ``tau_ff(t_k) = A^(q_d) u_ff + n^(q_d, qd_d)`` (eq. 9 on the reference, where the PD
-        feedback is zero), one RNEA call per sample.
+        """``A^(q_d) u_ff + n^(q_d, qd_d)`` (N m): eq. 9 on the reference, one RNEA a sample.
 
         Parameters
         ----------
         u_ff : (N, 3) array
             rad/s^2.
-
-        Returns
-        -------
-        (N, 3) array
-            N m.
         """
         ref = self.reference
         return computed_torque(self.model, ref.q, ref.qd, u_ff)
@@ -395,14 +369,45 @@ class Session:
             return self._state()
 
     def trials(self) -> list[TrialData]:
-        """Every stored trial as the law sees it, oldest first (each checked by its sha256)."""
+        """The trials the law learns from as it sees them: accepted, not excluded, oldest first.
+
+        Each is checked by its sha256. A rejected trial (growth, a refused update) and a
+        trial the therapist excluded are left out.
+        """
         records = self.store.records()
+        excluded = {x["trial"] for x in self.store.exclusions()}
         return [
             self._trial_data(
                 self._load_trial(r), self._read_feedforward(r["ran_feedforward"], records)
             )
             for r in records
+            if r["accepted"] and r["trial"] not in excluded
         ]
+
+    def exclude(self, trial: int, reason: str) -> dict:
+        """Exclude a trial from the learning: the therapist's decision, recorded append-only.
+
+        The trial's record stays; it never again enters the identification, the law's memory
+        or the best trial. When it is the last trial (or those after it are all excluded),
+        the next trial runs the feedforward it ran, as if it had not happened.
+
+        Parameters
+        ----------
+        trial : int
+            Trial number (1-based).
+        reason : str
+            Why (one line, kept with the time).
+
+        Returns
+        -------
+        dict
+            The exclusion's record (the earlier one if it was excluded before; no trial or no
+            reason: :class:`ExoIlcInputError`).
+        """
+        with self.store.lock(self.wait):
+            out = self.store.exclude(self.meta, self._state(), trial, reason, utc_now())
+        self._law = None
+        return out
 
     def _load_trial(self, record):
         name = f"trials/{record['sha256']}.csv"
@@ -424,17 +429,13 @@ class Session:
         Returns
         -------
         SessionStatus
-
-        Notes
-        -----
-        Reading writes nothing when the session cannot be written (an archived, read-only
-        folder): a shared lock, or none without a lock file, and no recovery.
+            (A read-only, archived folder is read under a shared lock or none, unchanged.)
         """
         writable = self.store.writable()
         with self.store.lock(self.wait, shared=not writable):
             records = self._state() if writable else self.store.records()
         return SessionStatus.from_records(
-            self.root, self.law_name, self.meta, records, self._tolerance()
+            self.root, self.law_name, self.meta, records, self._tolerance(), self.store.exclusions()
         )
 
     # ------------------------------------------------------------------ adding
@@ -445,11 +446,7 @@ class Session:
         )
 
     def add(self, trial_path) -> AddResult:
-        """Ingest a recorded trial and write the next feedforward.
-
-        The trial is validated (see :class:`SessionLimits` and
-        :func:`exo_ilc.io.read_trial_csv`), kept unchanged under its sha256, and recorded;
-        the same file twice changes nothing.
+        """Ingest a recorded trial and write the next feedforward (the same file twice: no-op).
 
         Parameters
         ----------
@@ -468,17 +465,12 @@ class Session:
         return self.add_many([trial_path])[0]
 
     def check_trial(self, trial_path) -> None:
-        """Validate a trial file as :meth:`add` would, without adding it.
+        """Validate a trial file as :meth:`add` would (one-line :class:`ExoIlcInputError`).
 
         Parameters
         ----------
         trial_path : path-like
             Trial CSV.
-
-        Raises
-        ------
-        ExoIlcInputError
-            One line naming the file, line/sample and column.
         """
         self._incoming(Path(trial_path))
 
@@ -556,22 +548,29 @@ class Session:
         for r in records:
             if r["sha256"] == item.sha:
                 return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
-        ran_name = self.store.current_feedforward(self.meta, records)
+        exclusions = self.store.exclusions()
+        if self._law_seen != (len(records), len(exclusions)):
+            self._law = None  # another process changed the session: rebuild from the records
+        excluded = {x["trial"] for x in exclusions}
+        kept = [r for r in records if r["trial"] not in excluded]
+        ran_name = self.store.current_feedforward(self.meta, records, exclusions)
         ran = self._read_feedforward(ran_name, records)
         how = []
         data = self._trial_data(table, ran, how)
         k = len(records) + 1
         max_e = np.abs(data.e).max(axis=0)
-        reason = growth_verdict(records, float(max_e.max()), self.limits)
+        reason = growth_verdict(kept, float(max_e.max()), self.limits)
         new_ff = None
         if reason is None:
             new_ff, reason = self._update(data)
+            if new_ff is None:
+                self._law = None  # it saw a trial it must not keep
         if new_ff is not None:
             next_name = self.store.feedforward_name(k)
             next_source = f"the {self.law_name} update of trial {k}"
         else:
             this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
-            b = min([*records, this], key=lambda r: max(r["max_abs_error"]))
+            b = min([*kept, this], key=lambda r: max(r["max_abs_error"]))
             next_name = b["ran_feedforward"]
             next_source = f"fallback: the feedforward best trial {b['trial']} ran"
         hashes = self.store.known_hashes(self.meta, records)
@@ -596,4 +595,5 @@ class Session:
             self.store.put(next_name, new_ff)
         self.store.write_record(k, record)
         self.store.recover(self.meta, [*records, record])
+        self._law_seen = (k, len(exclusions))
         return AddResult(k, reason is None, reason, False, record, path.name)

@@ -108,6 +108,8 @@ class TrialRow:
         ``measured``, or how the torque was computed when the file had none.
     next_source : str
         What produced the feedforward issued after this trial.
+    excluded : str or None
+        The therapist's reason when the trial was excluded from the learning.
     """
 
     trial: int
@@ -120,6 +122,7 @@ class TrialRow:
     peak_torque: list
     torque_source: str
     next_source: str
+    excluded: str | None = None
 
 
 _ROW_KEYS = (
@@ -161,7 +164,9 @@ class SessionStatus:
     tolerance: float = 1e-3
 
     @classmethod
-    def from_records(cls, root, law: str, meta: dict, records: list, tolerance: float):
+    def from_records(
+        cls, root, law: str, meta: dict, records: list, tolerance: float, exclusions=()
+    ):
         """The status of a session from its metadata and records.
 
         Parameters
@@ -176,22 +181,32 @@ class SessionStatus:
             The trial records, in order.
         tolerance : float
             rad.
+        exclusions : list of dict
+            The therapist's exclusions, in order.
 
         Returns
         -------
         SessionStatus
         """
-        rows = [TrialRow(**{k: r[k] for k in _ROW_KEYS}) for r in records]
+        why = {x["trial"]: x["reason"] for x in exclusions}
+        rows = [
+            TrialRow(**{k: r[k] for k in _ROW_KEYS}, excluded=why.get(r["trial"])) for r in records
+        ]
         nxt = records[-1]["next_feedforward"] if records else meta["initial_feedforward"]
         src = records[-1]["next_source"] if records else "the law's initial feedforward"
+        latest = [x for x in exclusions if x["after_trial"] == len(records)]
+        if latest:
+            nxt = latest[-1]["next_feedforward"]
+            src = f"trial {latest[-1]['trial']} excluded: the feedforward it ran"
         return cls(root, law, rows, nxt, src, tolerance=tolerance)
 
     @property
     def best_trial(self) -> int | None:
-        """The trial with the smallest worst-joint max |e|."""
-        if not self.trials:
+        """The trial with the smallest worst-joint max |e| (excluded trials left out)."""
+        rows = [r for r in self.trials if r.excluded is None]
+        if not rows:
             return None
-        return min(self.trials, key=lambda r: max(r.max_abs_error)).trial
+        return min(rows, key=lambda r: max(r.max_abs_error)).trial
 
     def to_json(self) -> dict:
         """The ``status --json`` document.
@@ -222,6 +237,8 @@ class SessionStatus:
             tau = " / ".join(f"{x:.3g}" for x in r.peak_torque)
             tau += "" if r.torque_source == "measured" else " (computed)"
             result = "accepted" if r.accepted else f"rejected: {r.reason}"
+            if r.excluded is not None:
+                result = f"excluded: {r.excluded} ({result})"
             e = " | ".join(f"{x:.3g}" for x in r.max_abs_error)
             result = printable_name(result).replace("|", "/")
             lines.append(f"| {r.trial} | {_cell(r.file)} | {e} | {rms:.3g} | {tau} | {result} |")
@@ -239,7 +256,7 @@ class SessionStatus:
         if self.trials:
             k = np.array([r.trial for r in self.trials])
             err = np.array([r.max_abs_error for r in self.trials])
-            ok = np.array([r.accepted for r in self.trials])
+            ok = np.array([r.accepted and r.excluded is None for r in self.trials])
             names = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
             for j in range(err.shape[1]):
                 ax.semilogy(k, err[:, j], "-", color=f"C{j}", lw=1, label=names[j])
@@ -247,7 +264,7 @@ class SessionStatus:
                 if (~ok).any():
                     ax.semilogy(k[~ok], err[~ok, j], "x", color="k", ms=7, mew=1.5)
             if (~ok).any():
-                ax.plot([], [], "x", color="k", label="did not advance the session")
+                ax.plot([], [], "x", color="k", label="rejected or excluded")
             ax.set_xticks(k if k.size <= 20 else k[:: max(1, k.size // 10)])
         ax.axhline(self.tolerance, color="k", ls="--", lw=1, label=f"{self.tolerance:g} rad")
         ax.set_xlabel("trial")

@@ -13,6 +13,10 @@ Layout of a session folder ``DIR``::
     DIR/records/<k>.json            one record per trial, k = 000001, 000002, ...: the commit
                                     point of ``add``; it names the feedforward it issued and
                                     that file's sha256
+    DIR/exclusions/<j>.json         a trial the therapist excluded from the learning (trial,
+                                    reason, time, the feedforward the next trial runs);
+                                    append-only, its rename the commit point of ``exclude``
+    DIR/.server                     held (fcntl.flock) by the session's server, if one runs
     DIR/next_feedforward.csv        a copy of the feedforward the last record names (derived)
     DIR/status.png                  the error per trial (derived, written by ``status``)
 
@@ -66,9 +70,10 @@ __all__ = [
 LOCK_WAIT = 30.0
 
 #: The session's folders; each must be a real folder inside ``DIR`` (never a symbolic link).
-SUBFOLDERS = ("records", "trials", "feedforward", "arm", "inputs")
+SUBFOLDERS = ("records", "trials", "feedforward", "arm", "inputs", "exclusions")
 
 _RECORD = re.compile(r"^(\d{6})\.json$")
+_EXCLUSION_KEYS = {"exclusion": int, "trial": int, "reason": str, "time": str}
 
 
 class SessionBusy(ExoIlcInputError):
@@ -372,7 +377,8 @@ class SessionStore:
         """Remove temporary files a killed command left (only while holding the lock)."""
         self.check_layout()
         removed = 0
-        for folder in (self.root, *(self.root / d for d in ("trials", "feedforward", "records"))):
+        kept = ("trials", "feedforward", "records", "exclusions")
+        for folder in (self.root, *(self.root / d for d in kept)):
             if not folder.is_dir():
                 continue
             for p in folder.iterdir():
@@ -382,7 +388,7 @@ class SessionStore:
                         removed += 1
         return removed
 
-    def current_feedforward(self, meta: dict, records: list[dict]) -> str:
+    def current_feedforward(self, meta: dict, records: list[dict], exclusions=None) -> str:
         """Session-relative name of the feedforward the next trial must run.
 
         Parameters
@@ -391,8 +397,109 @@ class SessionStore:
             The session's metadata.
         records : list of dict
             The committed trial records.
+        exclusions : list of dict, optional
+            The exclusions (read from the folder when not given): the last one made after the
+            last record names the feedforward instead.
         """
+        if exclusions is None:
+            exclusions = self.exclusions()
+        latest = [x for x in exclusions if x["after_trial"] == len(records)]
+        if latest:
+            return latest[-1]["next_feedforward"]
         return records[-1]["next_feedforward"] if records else meta["initial_feedforward"]
+
+    # ------------------------------------------------------------------ exclusions
+    def exclusions(self) -> list[dict]:
+        """Every exclusion, in the order they were made (``DIR/exclusions/<j>.json``).
+
+        Raises
+        ------
+        ExoIlcInputError
+            A damaged exclusion file or a gap in the numbering (one line naming the file).
+        """
+        folder = self.root / "exclusions"
+        if not folder.is_dir():
+            return []
+        numbers = sorted(int(m.group(1)) for p in folder.iterdir() if (m := _RECORD.match(p.name)))
+        out = []
+        for i, j in enumerate(numbers, start=1):
+            path = folder / f"{j:06d}.json"
+            try:
+                if j != i:
+                    raise ValueError(f"numbered with a gap before {j}")
+                x = json.loads(path.read_bytes())
+                for key, kind in {**_EXCLUSION_KEYS, "after_trial": int}.items():
+                    if not isinstance(x.get(key), kind) or isinstance(x.get(key), bool):
+                        raise ValueError(f"key {key!r} missing or not {kind.__name__}")
+                check_name(path, "next_feedforward", x.get("next_feedforward"))
+            except (ValueError, UnicodeDecodeError, OSError) as exc:
+                raise ExoIlcInputError(f"{path}: damaged exclusion: {exc}") from None
+            out.append(x)
+        return out
+
+    def exclude(self, meta: dict, records: list[dict], trial, reason, when: str) -> dict:
+        """Record that ``trial`` is excluded from the learning (only while holding the lock).
+
+        Parameters
+        ----------
+        meta : dict
+            The session's metadata.
+        records : list of dict
+            The committed trial records.
+        trial : int
+            Trial number (1-based).
+        reason : str
+            Why: one line (white space collapsed), not empty.
+        when : str
+            When (UTC, ISO 8601).
+
+        Returns
+        -------
+        dict
+            The exclusion (with ``"new": False`` when the trial was excluded before).
+
+        Raises
+        ------
+        ExoIlcInputError
+            No such trial, or no reason.
+        """
+        try:
+            k = int(trial)
+        except (TypeError, ValueError):
+            raise ExoIlcInputError(f"trial {trial!r}: not a trial number") from None
+        if not 1 <= k <= len(records):
+            raise ExoIlcInputError(
+                f"trial {trial!r}: the session has {len(records)} trial(s) (numbered from 1)"
+            )
+        reason = " ".join(str(reason or "").split())
+        if not reason:
+            raise ExoIlcInputError(f"trial {k}: --reason: say why the trial is excluded")
+        exclusions = self.exclusions()
+        for x in exclusions:
+            if x["trial"] == k:
+                return {**x, "new": False}
+        excluded = {x["trial"] for x in exclusions} | {k}
+        first = len(records) + 1  # the first of the trailing run of excluded trials
+        while first > 1 and first - 1 in excluded:
+            first -= 1
+        if first <= k:  # nothing after it counts: as if these trials had not happened
+            nxt = records[first - 1]["ran_feedforward"]
+        else:
+            nxt = self.current_feedforward(meta, records, exclusions)
+        j = len(exclusions) + 1
+        x = {
+            "exclusion": j,
+            "trial": k,
+            "reason": reason,
+            "time": when,
+            "after_trial": len(records),
+            "next_feedforward": nxt,
+            "next_sha256": self.known_hashes(meta, records).get(nxt),
+        }
+        data = json.dumps(x, indent=1, sort_keys=True).encode() + b"\n"
+        atomic_write_bytes(self.path(f"exclusions/{j:06d}.json"), data)  # the commit point
+        self.recover(meta, records)
+        return {**x, "new": True}
 
     def recover(self, meta: dict, records: list[dict]) -> bool:
         """Bring the derived files in line with the records (after a crash).

@@ -121,6 +121,8 @@ def watch(
     settle: float = 2.0,
     log: Callable[[str], None] = print,
     once: bool = False,
+    add: Callable | None = None,
+    state: dict | None = None,
 ) -> int:
     """Add complete trial files from ``inbox`` to ``session`` until Ctrl-C or SIGTERM.
 
@@ -137,6 +139,11 @@ def watch(
     once : bool
         Process what is complete now, then return (the settle time is still waited for).
         A file left pending (the session busy) is not counted.
+    add : callable, optional
+        ``add(path) -> AddResult`` instead of ``session.add`` (a server serializes its adds
+        with its page this way).
+    state : dict, optional
+        Receives ``"signal"``: the number of the signal that stopped the loop (or None).
 
     Returns
     -------
@@ -164,6 +171,9 @@ def watch(
     pending: set = set()  # files to try again (the session busy, an OSError)
     handled = 0
     stop = {"now": False, "busy": False}
+    add = add or session.add
+    state = {} if state is None else state
+    state["signal"] = None
 
     def once_per_file(p: Path, text: str) -> None:
         if said.get(p) != text:
@@ -172,6 +182,7 @@ def watch(
 
     def on_signal(signum, frame):
         stop["now"] = True
+        state["signal"] = signum
         if not stop["busy"]:
             raise KeyboardInterrupt
 
@@ -195,7 +206,7 @@ def watch(
                 name = printable_name(p.name)
                 stop["busy"] = True
                 try:
-                    log(session.add(p).message())
+                    log(add(p).message())
                 except SessionBusy as exc:
                     once_per_file(p, f"{name}: pending, will retry: {' '.join(str(exc).split())}")
                     pending.add(p)

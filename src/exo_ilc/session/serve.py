@@ -163,6 +163,8 @@ def _handler(server: SessionServer, log: Callable[[str], None]):
                     self._json(200, {"version": version(server.session)})
                 elif path == "/api/state":
                     self._json(200, server.state())
+                elif path == "/favicon.ico":
+                    self._send(204, b"", "image/x-icon")
                 elif path == "/playback":
                     self._send(200, server.playback().encode(), "text/html; charset=utf-8")
                 else:

@@ -1,0 +1,181 @@
+"""exo_ilc.session.serve: one warm server per session, its inbox, its page, its stop."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_ilc.session.session import Session
+from tests.test_session import EXO_ILC, env, make_session
+from tests.test_viz import _listening_addresses
+
+COLUMNS = ["t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qdd1", "qdd2", "qdd3"]
+COLUMNS += ["tau1", "tau2", "tau3"]
+#: A server process as the CLI would run it: an input error is one line and exit 2.
+SERVE = """
+import sys
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.session.serve import serve
+try:
+    sys.exit(serve(sys.argv[1], sys.argv[2], settle=30.0))
+except ExoIlcInputError as exc:
+    print(exc, file=sys.stderr)
+    sys.exit(2)
+"""
+
+
+def exoskeleton(work: Path):
+    """The paper's nonlinear arm (masses +20 %, eta of eq. 19) under computed torque + PD."""
+    from exo_ilc.scenario import load_scenario
+    from exo_ilc.sim.experiment import build_arms, build_plant
+
+    scenario = load_scenario()
+    return build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms")), scenario
+
+
+def plant_trial(session, plant, scenario, path: Path, push=None) -> Path:
+    """Run the session's next feedforward on ``plant``; log t, q, qd, qdd, tau to ``path``.
+
+    ``push``: ``(joint, start, length, size)``, an added outer input (rad/s^2) on one joint
+    for a while (the patient pushing), the trial otherwise the same.
+    """
+    from exo_ilc.io import atomic_write_bytes, csv_bytes
+
+    ff = session.next_feedforward().u_ff.copy()
+    if push is not None:
+        j, start, length, size = push
+        t = session.reference.t
+        ff[(t >= start) & (t < start + length), j] += size
+    result = plant.run_trial(ff, session.reference, scenario.feedback())
+    d = result.data
+    table = np.column_stack([d.t, d.q, d.qd, d.qdd, result.torque])
+    atomic_write_bytes(path, csv_bytes(COLUMNS, table))
+    return path
+
+
+def start_server(root: Path, inbox: Path):
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SERVE, str(root), str(inbox)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env(),
+    )
+    line = proc.stdout.readline()
+    assert "page http://127.0.0.1:" in line, (line, proc.stderr.read() if proc.poll() else "")
+    return proc, line.split("page ")[1].split()[0]
+
+
+def drop(inbox: Path, source: Path) -> Path:
+    """Hand a trial file to the inbox as an exoskeleton would: rename, then the marker."""
+    target = inbox / source.name
+    os.replace(source, target)
+    (inbox / (source.name + ".done")).touch()
+    return target
+
+
+def wait_records(root: Path, n: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(list((root / "records").glob("*.json"))) < n:
+        assert time.monotonic() < deadline, f"no record {n} after {timeout} s"
+        time.sleep(0.05)
+
+
+def get_json(url: str):
+    with urllib.request.urlopen(url, timeout=60) as resp:
+        return json.loads(resp.read())
+
+
+@pytest.fixture
+def served(tmp_path):
+    session = make_session(tmp_path / "S", duration=0.5)
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    plant, scenario = exoskeleton(tmp_path)
+    proc, url = start_server(session.root, inbox)
+    try:
+        yield session, inbox, plant, scenario, proc, url
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_server_takes_inbox_trials_once_beside_the_cli_and_stops_on_sigterm(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    out = tmp_path / "out"
+    out.mkdir()
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_1.csv"))
+    wait_records(session.root, 1)
+    # a trial added by the CLI beside the server: serialized by the lock, seen by the server
+    cli = plant_trial(session, plant, scenario, out / "trial_2.csv")
+    subprocess.run([EXO_ILC, "session", "add", str(session.root), str(cli)], check=True, env=env())
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_3.csv"))
+    wait_records(session.root, 3)
+    (inbox / "trial_3.csv").touch()  # touched again, same content: not added twice
+    time.sleep(1.0)
+    addresses = _listening_addresses(proc.pid)
+    assert addresses and all(a.startswith("127.0.0.1:") for a in addresses), addresses
+    state = get_json(url + "api/state")
+    assert [t["file"] for t in state["trials"]] == ["trial_1.csv", "trial_2.csv", "trial_3.csv"]
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    lines = proc.stdout.read().splitlines()
+    assert lines[-1].startswith("server stopped (3 trial file(s) handled)"), lines
+    assert "already in the session as trial 3" in lines[-2], lines
+    assert len(session.records()) == 3
+    assert not any("internal error" in line for line in lines), lines
+    # the same trials added by one process each (the CLI) give the same feedforwards: the
+    # server's law was rebuilt from the records after the CLI's add
+    fresh = make_session(tmp_path / "F", duration=0.5).root
+    for name in ("trial_1.csv", "trial_2.csv", "trial_3.csv"):
+        Session.open(fresh).add(inbox / name if (inbox / name).exists() else out / name)
+    assert [r["next_sha256"] for r in session.records()] == [
+        r["next_sha256"] for r in Session.open(fresh).records()
+    ]
+
+
+def test_a_second_server_on_the_same_session_is_refused_with_one_line(served):
+    session, inbox, _, _, proc, url = served
+    second = subprocess.run(
+        [sys.executable, "-c", SERVE, str(session.root), str(inbox)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=120,
+    )
+    assert second.returncode == 2, second.stderr
+    err = second.stderr.strip().splitlines()
+    assert len(err) == 1 and "already served" in err[0] and str(proc.pid) in err[0], err
+    assert get_json(url + "api/version")["version"] == "0-0"  # the first one carries on
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+
+
+def test_exclusion_from_the_page(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    drop(inbox, plant_trial(session, plant, scenario, tmp_path / "trial_1.csv"))
+    wait_records(session.root, 1)
+    body = json.dumps({"trial": 1, "reason": "shoulder spasm"}).encode()
+    req = urllib.request.Request(url + "api/exclude", data=body, method="POST")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        x = json.loads(resp.read())
+    assert x["trial"] == 1 and x["reason"] == "shoulder spasm" and x["new"]
+    state = get_json(url + "api/state")
+    assert state["trials"][0]["verdict"] == "excluded"
+    assert state["trials"][0]["reason"] == "shoulder spasm"
+    assert state["next"]["file"] == session.meta["initial_feedforward"]
+    bad = urllib.request.Request(url + "api/exclude", data=b'{"trial": 9}', method="POST")
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(bad, timeout=60)
+    assert err.value.code == 400

@@ -43,22 +43,28 @@ def exoskeleton(work: Path):
     return build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms")), scenario
 
 
-def plant_trial(session, plant, scenario, path: Path, push=None) -> Path:
+def plant_trial(session, plant, scenario, path: Path, push=None, noise=None) -> Path:
     """Run the session's next feedforward on ``plant``; log t, q, qd, qdd, tau to ``path``.
 
-    ``push``: ``(joint, start, length, size)``, an added outer input (rad/s^2) on one joint
-    for a while (the patient pushing), the trial otherwise the same.
+    ``push``: ``(joint, start, length, torque)``, the patient's torque (N m) on one joint for
+    a while (a push: not in the exoskeleton's torque log), the trial otherwise the same.
+    ``noise``: ``(seed, size)`` of the encoder's noise on q (rad).
     """
     from exo_ilc.io import atomic_write_bytes, csv_bytes
 
-    ff = session.next_feedforward().u_ff.copy()
+    ref = session.reference
+    tau_patient = None
     if push is not None:
-        j, start, length, size = push
-        t = session.reference.t
-        ff[(t >= start) & (t < start + length), j] += size
-    result = plant.run_trial(ff, session.reference, scenario.feedback())
+        j, start, length, torque = push
+        tau_patient = np.zeros_like(ref.q)
+        tau_patient[(ref.t >= start) & (ref.t < start + length), j] = torque
+    ff = session.next_feedforward().u_ff
+    result = plant.run_trial(ff, ref, scenario.feedback(), tau_patient=tau_patient)
     d = result.data
-    table = np.column_stack([d.t, d.q, d.qd, d.qdd, result.torque])
+    q = d.q
+    if noise is not None:
+        q = q + noise[1] * np.random.default_rng(noise[0]).standard_normal(q.shape)
+    table = np.column_stack([d.t, q, d.qd, d.qdd, result.torque])
     atomic_write_bytes(path, csv_bytes(COLUMNS, table))
     return path
 

@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from exo_ilc.cli import main
@@ -102,3 +103,75 @@ def test_status_json_reads_a_read_only_session(base, tmp_path, lock_file):
     doc = json.loads(p.stdout)
     assert [t["trial"] for t in doc["trials"]] == [1, 2]
     assert tree_digest(root) == before
+
+
+# ---------------------------------------------------------------------------- outliers
+def _run(root, plant, scenario, work, trials: int, push_at=None, exclude=None):
+    """``trials`` trials of a newton_ilc session, one Session object per add (as the CLI).
+
+    ``push_at``: the trial in which the patient pushes (2 N m on joint 1 for 0.3 s);
+    ``exclude``: the therapist excludes the pushed trial right after it. Encoder noise of
+    1e-6 rad (seeded by the trial number) makes every trial a file of its own.
+    """
+    from exo_ilc.session.session import Session
+    from tests.test_session_serve import plant_trial
+
+    for k in range(1, trials + 1):
+        s = Session.open(root)
+        push = (0, 0.3, 0.3, 2.0) if k == push_at else None
+        path = work / f"{root.name}_{k}.csv"
+        s.add(plant_trial(s, plant, scenario, path, push=push, noise=(k, 1e-6)))
+        if k == push_at and exclude:
+            Session.open(root).exclude(k, "the patient pushed on the shoulder")
+    return Session.open(root)
+
+
+def _within(status, tol=1e-3) -> list[int]:
+    return [r.trial for r in status.trials if max(r.max_abs_error) <= tol]
+
+
+@pytest.fixture(scope="module")
+def outliers(tmp_path_factory):
+    from tests.test_session import make_session
+    from tests.test_session_serve import exoskeleton
+
+    work = tmp_path_factory.mktemp("outliers")
+    plant, scenario = exoskeleton(work)
+    roots = {name: make_session(work / name, duration=1.0).root for name in ("A", "B", "C")}
+    return {
+        "clean": _run(roots["A"], plant, scenario, work, 5),
+        "rejected": _run(roots["B"], plant, scenario, work, 6, push_at=4),
+        "excluded": _run(roots["C"], plant, scenario, work, 6, push_at=2, exclude=True),
+    }
+
+
+def test_the_law_learns_only_from_accepted_trials_not_excluded(outliers):
+    for name, left_out in (("rejected", 4), ("excluded", 2)):
+        session = outliers[name]
+        trials = session.trials()  # what session_trials and the patient model's warm start get
+        assert len(trials) == 5, name
+        pushed = session._load_trial(session.records()[left_out - 1])
+        assert not any(
+            np.array_equal(t.t, pushed.data[:, 0]) and np.array_equal(t.tau, pushed.data[:, -3:])
+            for t in trials
+        ), name
+
+
+def test_a_rejected_push_costs_at_most_one_trial(outliers):
+    clean, pushed = outliers["clean"].status(), outliers["rejected"].status()
+    assert _within(clean) == [3, 4, 5], clean.table()  # the session without the push
+    row = pushed.trials[3]
+    assert not row.accepted and row.reason.startswith("error grew"), pushed.table()
+    # the same number of trials within 1e-3 rad with one trial more: trials 3, 5, 6
+    assert _within(pushed) == [3, 5, 6], pushed.table()
+
+
+def test_an_excluded_push_costs_at_most_one_trial(outliers):
+    clean, pushed = outliers["clean"].status(), outliers["excluded"].status()
+    row = pushed.trials[1]
+    assert row.accepted and row.excluded == "the patient pushed on the shoulder"
+    assert max(row.max_abs_error) > 0.1  # too early in the session for growth to refuse it
+    assert _within(pushed) == [4, 5, 6], pushed.table()
+    # trial 3 ran the feedforward trial 2 ran, as if trial 2 had not happened
+    assert pushed.trials[2].max_abs_error == pytest.approx(clean.trials[1].max_abs_error, abs=1e-5)
+    assert "excluded: the patient pushed" in pushed.table()

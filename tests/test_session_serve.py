@@ -17,7 +17,7 @@ import pytest
 
 from exo_ilc.session.session import Session
 from tests.test_session import EXO_ILC, env, make_session
-from tests.test_viz import _listening_addresses
+from tests.test_viz import CHROMIUM, _listening_addresses
 
 COLUMNS = ["t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qdd1", "qdd2", "qdd3"]
 COLUMNS += ["tau1", "tau2", "tau3"]
@@ -185,3 +185,128 @@ def test_exclusion_from_the_page(served, tmp_path):
     with pytest.raises(urllib.error.HTTPError) as err:
         urllib.request.urlopen(bad, timeout=60)
     assert err.value.code == 400
+
+
+# ---------------------------------------------------------------------------- the page
+class Browser:
+    """Headless Chromium driven through the DevTools protocol (tornado's websocket client)."""
+
+    def __init__(self, chromium: str, profile: Path):
+        import asyncio
+
+        from tornado.websocket import websocket_connect
+
+        self.proc = subprocess.Popen(
+            [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--remote-debugging-port=0",
+             "--window-size=1200,900", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while not (profile / "DevToolsActivePort").is_file():
+            assert time.monotonic() < deadline, "chromium did not start"
+            time.sleep(0.1)
+        time.sleep(0.2)
+        port = (profile / "DevToolsActivePort").read_text().split()[0]
+        pages = get_json(f"http://127.0.0.1:{port}/json/list")
+        ws = next(p["webSocketDebuggerUrl"] for p in pages if p["type"] == "page")
+        self.loop = asyncio.new_event_loop()
+
+        async def connect():
+            return await websocket_connect(ws, max_message_size=2**27)
+
+        self.conn = self.loop.run_until_complete(connect())
+        self.events: list = []
+        self.n = 0
+
+    def call(self, method: str, **params):
+        self.n += 1
+        msg = json.dumps({"id": self.n, "method": method, "params": params})
+        self._run(self.conn.write_message, msg)
+        while True:
+            reply = json.loads(self._run(self.conn.read_message))
+            if reply.get("id") == self.n:
+                assert "error" not in reply, reply
+                return reply["result"]
+            self.events.append(reply)
+
+    def _run(self, method, *args):
+        async def go():
+            return await method(*args)
+
+        return self.loop.run_until_complete(go())
+
+    def js(self, expression: str):
+        out = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return out["result"].get("value")
+
+    def errors(self) -> list:
+        self.js("1")  # collect the events sent so far
+        out = []
+        for e in self.events:
+            m, p = e.get("method"), e.get("params", {})
+            if m == "Runtime.exceptionThrown":
+                out.append(p["exceptionDetails"].get("text"))
+            elif m == "Runtime.consoleAPICalled" and p.get("type") == "error":
+                out.append(str(p.get("args")))
+            elif m == "Log.entryAdded" and p["entry"].get("level") == "error":
+                out.append(p["entry"].get("text"))
+        return out
+
+    def close(self):
+        self.conn.close()
+        self.loop.close()
+        self.proc.kill()
+        self.proc.wait()
+
+
+def until(condition, timeout: float, step: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(step)
+    return condition()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no chromium: `apt-get install chromium`")
+def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    out = tmp_path / "out"
+    out.mkdir()
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_1.csv"))
+    wait_records(session.root, 1)
+    browser = Browser(CHROMIUM, tmp_path / "profile")
+    try:
+        for domain in ("Runtime", "Log", "Page"):
+            browser.call(f"{domain}.enable")
+        browser.call("Page.navigate", url=url)
+        rows = "document.querySelectorAll('#trials tbody tr').length"
+        assert until(lambda: browser.js(rows) == 1, 30), browser.errors()
+        browser.js("window.exoMark = 1")  # gone if the page reloads
+        trial = plant_trial(session, plant, scenario, out / "trial_2.csv")
+        subprocess.run([EXO_ILC, "session", "add", str(session.root), str(trial)], check=True,
+                       env=env())  # fmt: skip
+        t0 = time.monotonic()
+        assert until(lambda: browser.js(rows) == 2, 3.0), "trial 2 not shown within 3 s"
+        assert time.monotonic() - t0 <= 3.0
+        assert browser.js("window.exoMark") == 1, "the page reloaded"
+        text = browser.js("document.body.innerText")
+        for words in ("trial_2.csv", "Joint angles (degrees)", "tolerance", "assist band",
+                      "limit", "robot share", "next trial runs", "accepted"):  # fmt: skip
+            assert words in text, words
+        assert browser.js("document.querySelectorAll('svg path').length") > 10
+        # the exclude button: the therapist's reason, then the row says so by itself
+        browser.js("window.prompt = function () { return 'coughed'; }")
+        browser.js("document.querySelector('button[data-trial=\"2\"]').click()")
+        excluded = "document.querySelector('#trials tbody tr:nth-child(2)').className"
+        assert until(lambda: browser.js(excluded) == "excluded", 10)
+        assert session.store.exclusions()[0]["reason"] == "coughed"
+        # the playback of the last trial is in the page
+        frame = "document.getElementById('playback').src"
+        assert until(lambda: "playback" in (browser.js(frame) or ""), 10)
+        assert browser.errors() == []
+    finally:
+        browser.close()

@@ -194,7 +194,7 @@ def page_html(data: dict | None = None, playback: str | None = None) -> str:
     """
     page = (_PAGE / "session.html").read_text()
     script = (_PAGE / "session.js").read_text()
-    inline = "null" if data is None else json.dumps(data).replace("</", "<\\/")
+    inline = "null" if data is None else json.dumps(data).replace("<", "\\u003c")
     frame = (
         'src="playback"' if playback is None else f'srcdoc="{html.escape(playback, quote=True)}"'
     )

@@ -201,6 +201,28 @@ class PlaybackData:
         return cls(stored.t, stored.q_ref, q, traj.urdf, plant)
 
     @classmethod
+    def from_path(cls, path, plant: str | None = None, iterations=None) -> PlaybackData:
+        """A run folder (``exo-ilc paper``) or a session folder (``exo-ilc session new``).
+
+        What ``exo-ilc play PATH`` plays: a folder with ``session.json`` is a session (its
+        recorded trials; ``iterations`` are trial numbers, ``plant`` must be None), any
+        other folder a run (:meth:`from_run_dir`).
+
+        Parameters
+        ----------
+        path : path-like
+        plant : {"nonlinear", "linearized"}, optional
+        iterations : iterable of int, optional
+        """
+        if (Path(path) / "session.json").is_file():
+            if plant is not None:
+                raise ExoIlcInputError(
+                    f"{path}: a session plays its recorded trials; --plant is for runs"
+                )
+            return cls.from_session(path, iterations)
+        return cls.from_run_dir(path, plant, iterations)
+
+    @classmethod
     def from_session(cls, root, trials=None) -> PlaybackData:
         """The recorded trials of a session folder (``exo-ilc session new``), on its grid.
 

@@ -310,3 +310,42 @@ def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served
         assert browser.errors() == []
     finally:
         browser.close()
+
+
+def test_a_server_killed_at_random_instants_loses_nothing_and_the_next_carries_on(tmp_path):
+    import hashlib
+
+    session = make_session(tmp_path / "S", duration=0.5)
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    plant, scenario = exoskeleton(tmp_path)
+    files = [
+        plant_trial(session, plant, scenario, out / f"trial_{k}.csv", noise=(k, 1e-6))
+        for k in range(1, 5)
+    ]
+    shas = {hashlib.sha256(f.read_bytes()).hexdigest() for f in files}
+    rng = np.random.default_rng(20)
+    for f in files:
+        proc, _ = start_server(session.root, inbox)
+        drop(inbox, f)
+        time.sleep(rng.uniform(0.0, 1.5))
+        proc.kill()  # SIGKILL: no handler runs
+        proc.wait()
+        reader = Session.open(session.root)  # an independent reader
+        records = reader.records()  # recovers the derived files under the lock
+        assert [r["trial"] for r in records] == list(range(1, len(records) + 1))
+        assert len({r["sha256"] for r in records}) == len(records)
+        assert {r["sha256"] for r in records} <= shas
+        last = reader.store.current_feedforward(reader.meta, records)
+        assert reader.store.next_path.read_bytes() == (session.root / last).read_bytes()
+    proc, url = start_server(session.root, inbox)  # the next start takes what is left
+    try:
+        wait_records(session.root, 4)
+        time.sleep(0.5)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    records = Session.open(session.root).records()
+    assert {r["sha256"] for r in records} == shas and len(records) == 4

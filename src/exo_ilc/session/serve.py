@@ -263,8 +263,22 @@ def serve(
         thread.start()
         try:
             log(f"session {session.root}: page {url} (loopback only unless --host)")
-            server.warm()
-            state: dict = {}
+            state: dict = {"signal": None}
+            handled = 0
+
+            def early(signum, frame):  # before the inbox is watched: nothing to finish
+                state["signal"] = signum
+                raise KeyboardInterrupt
+
+            previous = {sig: signal.signal(sig, early) for sig in (signal.SIGINT, signal.SIGTERM)}
+            try:
+                server.warm()
+            except KeyboardInterrupt:
+                log("server stopped while starting (0 trial file(s) handled)")
+                return 128 + state["signal"]
+            finally:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
 
             def events(line: str) -> None:  # the server says its own first and last line
                 if not line.startswith(("watching ", "stopped watching")):

@@ -85,11 +85,16 @@ class SessionServer:
     Parameters
     ----------
     session : Session
+        The session whose law stays warm (the adds and exclusions go through it).
     """
 
     def __init__(self, session: Session):
         self.session = session
+        # The page reads through a Session of its own (its own caches; the folder's lock
+        # serializes it with the adds), so drawing the page never delays an add.
+        self.reader = Session.open(session.root, wait=session.wait)
         self.busy = threading.Lock()
+        self._page = threading.Lock()
         self._signals: dict = {}
         self._playback: tuple | None = None
 
@@ -125,17 +130,17 @@ class SessionServer:
 
     def state(self) -> dict:
         """The page's data (:func:`~exo_ilc.session.report.page_data`)."""
-        with self.busy:
-            return page_data(self.session, self._signals)
+        with self._page:
+            return page_data(self.reader, self._signals)
 
     def playback(self) -> str:
         """The last trial's playback page (built once per version)."""
-        v = version(self.session)
-        if self._playback is None or self._playback[0] != v:
-            with self.busy:
-                page = last_trial_playback(self.session)
-            self._playback = (v, page or "<p>no trial yet</p>")
-        return self._playback[1]
+        with self._page:
+            v = version(self.reader)
+            if self._playback is None or self._playback[0] != v:
+                page = last_trial_playback(self.reader)
+                self._playback = (v, page or "<p>no trial yet</p>")
+            return self._playback[1]
 
 
 def _handler(server: SessionServer, log: Callable[[str], None]):

@@ -175,3 +175,24 @@ def test_an_excluded_push_costs_at_most_one_trial(outliers):
     # trial 3 ran the feedforward trial 2 ran, as if trial 2 had not happened
     assert pushed.trials[2].max_abs_error == pytest.approx(clean.trials[1].max_abs_error, abs=1e-5)
     assert "excluded: the patient pushed" in pushed.table()
+
+
+def test_exclusion_is_append_only_and_refuses_bad_requests(session):
+    from exo_ilc.errors import ExoIlcInputError
+    from exo_ilc.session.status import exclusion_message
+
+    first = session.exclude(1, "  the patient\nsneezed ")
+    assert first["new"] and first["reason"] == "the patient sneezed"
+    assert exclusion_message(first).startswith("trial 1 excluded from the learning")
+    again = session.exclude(1, "another reason")
+    assert not again["new"] and again["reason"] == "the patient sneezed"
+    assert "already excluded" in exclusion_message(again)
+    files = sorted(p.name for p in (session.root / "exclusions").iterdir())
+    assert files == ["000001.json"]
+    for trial, reason, words in ((9, "x", r"the session has 2 trial\(s\)"), (2, " ", "--reason"),
+                                 ("two", "x", "not a trial number")):  # fmt: skip
+        with pytest.raises(ExoIlcInputError, match=words):
+            session.exclude(trial, reason)
+    rows = json.loads(json.dumps(session.status().to_json()))["trials"]
+    assert [r["excluded"] for r in rows] == ["the patient sneezed", None]
+    assert session.status().best_trial == 2

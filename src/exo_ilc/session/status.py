@@ -8,7 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["AddResult", "TrialRow", "SessionStatus", "printable_name", "FIGURE_FORMATS"]
+__all__ = [
+    "AddResult",
+    "TrialRow",
+    "SessionStatus",
+    "printable_name",
+    "exclusion_message",
+    "FIGURE_FORMATS",
+]
 
 #: The figure formats ``status --figure`` writes, by the file's extension.
 FIGURE_FORMATS = ("png", "pdf", "svg")
@@ -32,6 +39,24 @@ def printable_name(name: str) -> str:
     'a\\nb.csv'
     """
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in name)
+
+
+def exclusion_message(exclusion: dict) -> str:
+    """One line for the terminal about :meth:`Session.exclude`'s result.
+
+    Parameters
+    ----------
+    exclusion : dict
+        What :meth:`~exo_ilc.session.session.Session.exclude` returned.
+    """
+    x = exclusion
+    reason = printable_name(x["reason"])
+    if not x.get("new", True):
+        return f"trial {x['trial']} was already excluded ({x['time']}: {reason}); nothing changed"
+    return (
+        f"trial {x['trial']} excluded from the learning ({reason}); next_feedforward.csv = "
+        f"{x['next_feedforward']}"
+    )
 
 
 def _cell(name: str) -> str:

@@ -29,7 +29,9 @@
     var m = (hi - lo) / step;
     step *= m > 5 * n ? 5 : m > 2 * n ? 2 : 1;
     var out = [];
-    for (var v = Math.ceil(lo / step) * step; v <= hi + 1e-12 * step; v += step) { out.push(v); }
+    for (var i = Math.ceil(lo / step); i * step <= hi + 1e-9 * step; i++) {
+      out.push(+(i * step).toPrecision(12));
+    }
     return out;
   }
 
@@ -58,7 +60,8 @@
     function py(v) { return T + (y1 - v) / (y1 - y0) * (H - T - B); }
     el("rect", {x: L, y: T, width: W - L - R, height: H - T - B, fill: "none", stroke: "#999"},
        svg);
-    ticks(x0, x1, 6).forEach(function (v) {
+    ticks(x0, x1, 6).filter(function (v) {
+      return !spec.integerX || v === Math.round(v); }).forEach(function (v) {
       el("line", {x1: px(v), x2: px(v), y1: T, y2: H - B, stroke: "#eee"}, svg);
       text(svg, px(v), H - B + 13, fmt(v), "middle");
     });
@@ -89,7 +92,7 @@
         d += (pen ? "L" : "M") + px(s.x[i]).toFixed(1) + " " + py(w).toFixed(1);
         pen = true;
         if (s.marker) {
-          el("circle", {cx: px(s.x[i]), cy: py(w), r: s.markerSize ? s.markerSize[i] : 3,
+          el("circle", {cx: px(s.x[i]), cy: py(w), r: 3, stroke: s.color,
                         fill: s.markerFill ? s.markerFill[i] : s.color}, svg);
         }
       }
@@ -167,13 +170,14 @@
                       return x.verdict === "accepted" ? COLORS[j] : "#fff"; })});
     }
     chart(errors, {title: "max |e| per trial (open circles: rejected or excluded)",
-                   xlabel: "trial", ylabel: "max |e| (rad)", logy: true, series: eseries,
+                   xlabel: "trial", integerX: true, ylabel: "max |e| (rad)", logy: true, series: eseries,
                    hlines: [{y: data.tolerance, name: "tolerance " + fmt(data.tolerance)},
                             {y: data.band, color: "#2ca02c", name: "assist band " +
                              fmt(data.band)}]});
     var shares = trials.filter(function (x) { return x.robot_share !== null; });
     if (shares.length) {
       chart(errors, {title: "robot and patient shares (measured torques)", xlabel: "trial",
+                     integerX: true,
                      ylabel: "share", series: [
                        {x: shares.map(function (x) { return x.trial; }), y: shares.map(
                          function (x) { return x.robot_share; }), color: "#d62728",

@@ -349,3 +349,25 @@ def test_a_server_killed_at_random_instants_loses_nothing_and_the_next_carries_o
         assert proc.wait(timeout=60) == 143
     records = Session.open(session.root).records()
     assert {r["sha256"] for r in records} == shas and len(records) == 4
+
+
+def test_bad_server_arguments_are_one_line(tmp_path):
+    import socket
+
+    from exo_ilc.errors import ExoIlcInputError
+    from exo_ilc.session.serve import serve
+
+    session = make_session(tmp_path / "S")
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ExoIlcInputError, match=f"--port {port}: cannot listen") as err:
+            serve(session.root, inbox, port=port, log=lambda line: None)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ExoIlcInputError, match="--inbox .*: folder not found"):
+        serve(session.root, tmp_path / "nowhere", log=lambda line: None)
+    with pytest.raises(ExoIlcInputError, match="--interval"):
+        serve(session.root, inbox, interval=0, log=lambda line: None)

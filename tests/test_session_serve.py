@@ -1,0 +1,373 @@
+"""exo_ilc.session.serve: one warm server per session, its inbox, its page, its stop."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_ilc.session.session import Session
+from tests.test_session import EXO_ILC, env, make_session
+from tests.test_viz import CHROMIUM, _listening_addresses
+
+COLUMNS = ["t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qdd1", "qdd2", "qdd3"]
+COLUMNS += ["tau1", "tau2", "tau3"]
+#: A server process as the CLI would run it: an input error is one line and exit 2.
+SERVE = """
+import sys
+from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.session.serve import serve
+try:
+    sys.exit(serve(sys.argv[1], sys.argv[2], settle=30.0))
+except ExoIlcInputError as exc:
+    print(exc, file=sys.stderr)
+    sys.exit(2)
+"""
+
+
+def exoskeleton(work: Path):
+    """The paper's nonlinear arm (masses +20 %, eta of eq. 19) under computed torque + PD."""
+    from exo_ilc.scenario import load_scenario
+    from exo_ilc.sim.experiment import build_arms, build_plant
+
+    scenario = load_scenario()
+    return build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms")), scenario
+
+
+def plant_trial(session, plant, scenario, path: Path, push=None, noise=None) -> Path:
+    """Run the session's next feedforward on ``plant``; log t, q, qd, qdd, tau to ``path``.
+
+    ``push``: ``(joint, start, length, torque)``, the patient's torque (N m) on one joint for
+    a while (a push: not in the exoskeleton's torque log), the trial otherwise the same.
+    ``noise``: ``(seed, size)`` of the encoder's noise on q (rad).
+    """
+    from exo_ilc.io import atomic_write_bytes, csv_bytes
+
+    ref = session.reference
+    tau_patient = None
+    if push is not None:
+        j, start, length, torque = push
+        tau_patient = np.zeros_like(ref.q)
+        tau_patient[(ref.t >= start) & (ref.t < start + length), j] = torque
+    ff = session.next_feedforward().u_ff
+    result = plant.run_trial(ff, ref, scenario.feedback(), tau_patient=tau_patient)
+    d = result.data
+    q = d.q
+    if noise is not None:
+        q = q + noise[1] * np.random.default_rng(noise[0]).standard_normal(q.shape)
+    table = np.column_stack([d.t, q, d.qd, d.qdd, result.torque])
+    atomic_write_bytes(path, csv_bytes(COLUMNS, table))
+    return path
+
+
+def start_server(root: Path, inbox: Path):
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SERVE, str(root), str(inbox)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env(),
+    )
+    line = proc.stdout.readline()
+    assert "page http://127.0.0.1:" in line, (line, proc.stderr.read() if proc.poll() else "")
+    return proc, line.split("page ")[1].split()[0]
+
+
+def drop(inbox: Path, source: Path) -> Path:
+    """Hand a trial file to the inbox as an exoskeleton would: rename, then the marker."""
+    target = inbox / source.name
+    os.replace(source, target)
+    (inbox / (source.name + ".done")).touch()
+    return target
+
+
+def wait_records(root: Path, n: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(list((root / "records").glob("*.json"))) < n:
+        assert time.monotonic() < deadline, f"no record {n} after {timeout} s"
+        time.sleep(0.05)
+
+
+def get_json(url: str):
+    with urllib.request.urlopen(url, timeout=60) as resp:
+        return json.loads(resp.read())
+
+
+@pytest.fixture
+def served(tmp_path):
+    session = make_session(tmp_path / "S", duration=0.5)
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    plant, scenario = exoskeleton(tmp_path)
+    proc, url = start_server(session.root, inbox)
+    try:
+        yield session, inbox, plant, scenario, proc, url
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_server_takes_inbox_trials_once_beside_the_cli_and_stops_on_sigterm(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    out = tmp_path / "out"
+    out.mkdir()
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_1.csv"))
+    wait_records(session.root, 1)
+    # a trial added by the CLI beside the server: serialized by the lock, seen by the server
+    cli = plant_trial(session, plant, scenario, out / "trial_2.csv")
+    subprocess.run([EXO_ILC, "session", "add", str(session.root), str(cli)], check=True, env=env())
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_3.csv"))
+    wait_records(session.root, 3)
+    (inbox / "trial_3.csv").touch()  # touched again, same content: not added twice
+    time.sleep(1.0)
+    addresses = _listening_addresses(proc.pid)
+    assert addresses and all(a.startswith("127.0.0.1:") for a in addresses), addresses
+    state = get_json(url + "api/state")
+    assert [t["file"] for t in state["trials"]] == ["trial_1.csv", "trial_2.csv", "trial_3.csv"]
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    lines = proc.stdout.read().splitlines()
+    assert lines[-1].startswith("server stopped (3 trial file(s) handled)"), lines
+    assert "already in the session as trial 3" in lines[-2], lines
+    assert len(session.records()) == 3
+    assert not any("internal error" in line for line in lines), lines
+    # the same trials added by one process each (the CLI) give the same feedforwards: the
+    # server's law was rebuilt from the records after the CLI's add
+    fresh = make_session(tmp_path / "F", duration=0.5).root
+    for name in ("trial_1.csv", "trial_2.csv", "trial_3.csv"):
+        Session.open(fresh).add(inbox / name if (inbox / name).exists() else out / name)
+    assert [r["next_sha256"] for r in session.records()] == [
+        r["next_sha256"] for r in Session.open(fresh).records()
+    ]
+
+
+def test_a_second_server_on_the_same_session_is_refused_with_one_line(served):
+    session, inbox, _, _, proc, url = served
+    second = subprocess.run(
+        [sys.executable, "-c", SERVE, str(session.root), str(inbox)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=120,
+    )
+    assert second.returncode == 2, second.stderr
+    err = second.stderr.strip().splitlines()
+    assert len(err) == 1 and "already served" in err[0] and str(proc.pid) in err[0], err
+    assert get_json(url + "api/version")["version"] == "0-0"  # the first one carries on
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+
+
+def test_exclusion_from_the_page(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    drop(inbox, plant_trial(session, plant, scenario, tmp_path / "trial_1.csv"))
+    wait_records(session.root, 1)
+    body = json.dumps({"trial": 1, "reason": "shoulder spasm"}).encode()
+    req = urllib.request.Request(url + "api/exclude", data=body, method="POST")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        x = json.loads(resp.read())
+    assert x["trial"] == 1 and x["reason"] == "shoulder spasm" and x["new"]
+    state = get_json(url + "api/state")
+    assert state["trials"][0]["verdict"] == "excluded"
+    assert state["trials"][0]["reason"] == "shoulder spasm"
+    assert state["next"]["file"] == session.meta["initial_feedforward"]
+    bad = urllib.request.Request(url + "api/exclude", data=b'{"trial": 9}', method="POST")
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(bad, timeout=60)
+    assert err.value.code == 400
+
+
+# ---------------------------------------------------------------------------- the page
+class Browser:
+    """Headless Chromium driven through the DevTools protocol (tornado's websocket client)."""
+
+    def __init__(self, chromium: str, profile: Path):
+        import asyncio
+
+        from tornado.websocket import websocket_connect
+
+        self.proc = subprocess.Popen(
+            [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--remote-debugging-port=0",
+             "--window-size=1200,900", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while not (profile / "DevToolsActivePort").is_file():
+            assert time.monotonic() < deadline, "chromium did not start"
+            time.sleep(0.1)
+        time.sleep(0.2)
+        port = (profile / "DevToolsActivePort").read_text().split()[0]
+        pages = get_json(f"http://127.0.0.1:{port}/json/list")
+        ws = next(p["webSocketDebuggerUrl"] for p in pages if p["type"] == "page")
+        self.loop = asyncio.new_event_loop()
+
+        async def connect():
+            return await websocket_connect(ws, max_message_size=2**27)
+
+        self.conn = self.loop.run_until_complete(connect())
+        self.events: list = []
+        self.n = 0
+
+    def call(self, method: str, **params):
+        self.n += 1
+        msg = json.dumps({"id": self.n, "method": method, "params": params})
+        self._run(self.conn.write_message, msg)
+        while True:
+            reply = json.loads(self._run(self.conn.read_message))
+            if reply.get("id") == self.n:
+                assert "error" not in reply, reply
+                return reply["result"]
+            self.events.append(reply)
+
+    def _run(self, method, *args):
+        async def go():
+            return await method(*args)
+
+        return self.loop.run_until_complete(go())
+
+    def js(self, expression: str):
+        out = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return out["result"].get("value")
+
+    def errors(self) -> list:
+        self.js("1")  # collect the events sent so far
+        out = []
+        for e in self.events:
+            m, p = e.get("method"), e.get("params", {})
+            if m == "Runtime.exceptionThrown":
+                out.append(p["exceptionDetails"].get("text"))
+            elif m == "Runtime.consoleAPICalled" and p.get("type") == "error":
+                out.append(str(p.get("args")))
+            elif m == "Log.entryAdded" and p["entry"].get("level") == "error":
+                out.append(p["entry"].get("text"))
+        return out
+
+    def close(self):
+        self.conn.close()
+        self.loop.close()
+        self.proc.kill()
+        self.proc.wait()
+
+
+def until(condition, timeout: float, step: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(step)
+    return condition()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no chromium: `apt-get install chromium`")
+def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served, tmp_path):
+    session, inbox, plant, scenario, proc, url = served
+    out = tmp_path / "out"
+    out.mkdir()
+    drop(inbox, plant_trial(session, plant, scenario, out / "trial_1.csv"))
+    wait_records(session.root, 1)
+    browser = Browser(CHROMIUM, tmp_path / "profile")
+    try:
+        for domain in ("Runtime", "Log", "Page"):
+            browser.call(f"{domain}.enable")
+        browser.call("Page.navigate", url=url)
+        rows = "document.querySelectorAll('#trials tbody tr').length"
+        assert until(lambda: browser.js(rows) == 1, 30), browser.errors()
+        browser.js("window.exoMark = 1")  # gone if the page reloads
+        trial = plant_trial(session, plant, scenario, out / "trial_2.csv")
+        subprocess.run([EXO_ILC, "session", "add", str(session.root), str(trial)], check=True,
+                       env=env())  # fmt: skip
+        t0 = time.monotonic()
+        assert until(lambda: browser.js(rows) == 2, 3.0), "trial 2 not shown within 3 s"
+        assert time.monotonic() - t0 <= 3.0
+        assert browser.js("window.exoMark") == 1, "the page reloaded"
+        text = browser.js("document.body.innerText")
+        for words in ("trial_2.csv", "Joint angles (degrees)", "tolerance", "assist band",
+                      "limit", "robot share", "next trial runs", "accepted"):  # fmt: skip
+            assert words in text, words
+        assert browser.js("document.querySelectorAll('svg path').length") > 10
+        # the exclude button: the therapist's reason, then the row says so by itself
+        browser.js("window.prompt = function () { return 'coughed'; }")
+        browser.js("document.querySelector('button[data-trial=\"2\"]').click()")
+        excluded = "document.querySelector('#trials tbody tr:nth-child(2)').className"
+        assert until(lambda: browser.js(excluded) == "excluded", 10)
+        assert session.store.exclusions()[0]["reason"] == "coughed"
+        # the playback of the last trial is in the page
+        frame = "document.getElementById('playback').src"
+        assert until(lambda: "playback" in (browser.js(frame) or ""), 10)
+        assert browser.errors() == []
+    finally:
+        browser.close()
+
+
+def test_a_server_killed_at_random_instants_loses_nothing_and_the_next_carries_on(tmp_path):
+    import hashlib
+
+    session = make_session(tmp_path / "S", duration=0.5)
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    plant, scenario = exoskeleton(tmp_path)
+    files = [
+        plant_trial(session, plant, scenario, out / f"trial_{k}.csv", noise=(k, 1e-6))
+        for k in range(1, 5)
+    ]
+    shas = {hashlib.sha256(f.read_bytes()).hexdigest() for f in files}
+    rng = np.random.default_rng(20)
+    for f in files:
+        proc, _ = start_server(session.root, inbox)
+        drop(inbox, f)
+        time.sleep(rng.uniform(0.0, 1.5))
+        proc.kill()  # SIGKILL: no handler runs
+        proc.wait()
+        reader = Session.open(session.root)  # an independent reader
+        records = reader.records()  # recovers the derived files under the lock
+        assert [r["trial"] for r in records] == list(range(1, len(records) + 1))
+        assert len({r["sha256"] for r in records}) == len(records)
+        assert {r["sha256"] for r in records} <= shas
+        last = reader.store.current_feedforward(reader.meta, records)
+        assert reader.store.next_path.read_bytes() == (session.root / last).read_bytes()
+    proc, url = start_server(session.root, inbox)  # the next start takes what is left
+    try:
+        wait_records(session.root, 4)
+        time.sleep(0.5)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    records = Session.open(session.root).records()
+    assert {r["sha256"] for r in records} == shas and len(records) == 4
+
+
+def test_bad_server_arguments_are_one_line(tmp_path):
+    import socket
+
+    from exo_ilc.errors import ExoIlcInputError
+    from exo_ilc.session.serve import serve
+
+    session = make_session(tmp_path / "S")
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ExoIlcInputError, match=f"--port {port}: cannot listen") as err:
+            serve(session.root, inbox, port=port, log=lambda line: None)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ExoIlcInputError, match="--inbox .*: folder not found"):
+        serve(session.root, tmp_path / "nowhere", log=lambda line: None)
+    with pytest.raises(ExoIlcInputError, match="--interval"):
+        serve(session.root, inbox, interval=0, log=lambda line: None)

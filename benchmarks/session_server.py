@@ -92,9 +92,9 @@ def main(out: str, trials: int = 5, duration: float = 5.0) -> dict:
     """
     import tempfile
 
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.io import atomic_write_bytes, csv_bytes
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     work = Path(tempfile.mkdtemp(prefix="session_server_"))
     session = _new_session(work, "served", duration)

@@ -537,8 +537,8 @@ def test_interrupted_new_can_be_redone(tmp_path):
 def test_sgn_pdd2_session_equals_the_law_on_the_plant_trial(tmp_path, with_u):
     """The paper's law uses u_k (base = total) and qdd: the session's update from a trial
     file (u rebuilt as u_ff + Kp e + Kv ed, or given) equals the law on the plant's data."""
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.plants import LinearizedPlant
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.linearized import LinearizedPlant
 
     s = make_session(tmp_path / "S", law="sgn_pdd2")
     ref, fb = s.reference, s.feedback
@@ -552,7 +552,7 @@ def test_sgn_pdd2_session_equals_the_law_on_the_plant_trial(tmp_path, with_u):
         table.append(data.u)
     (tmp_path / "trial.csv").write_bytes(csv_bytes(cols, np.column_stack(table)))
     assert s.add(tmp_path / "trial.csv").accepted
-    want = load_scenario().law().update(data).u_ff
+    want = load_scenario().paper_law().update(data).u_ff
     got = read_feedforward(s.root / "next_feedforward.csv").u_ff
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 

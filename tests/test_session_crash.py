@@ -29,7 +29,7 @@ from exo_ilc.cli import main
 from exo_ilc.session.session import Session, read_feedforward
 from exo_ilc.session.store import SessionStore
 import exo_ilc.session.session, exo_ilc.dynamics.rigid_body, exo_ilc.control.registry  # preload
-import pinocchio, scipy.sparse.linalg, scipy.interpolate, exo_ilc.scenario
+import pinocchio, scipy.sparse.linalg, scipy.interpolate, exo_ilc.config.scenario
 
 root, files, kills, cli_kills, exo = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
 store = SessionStore(root)

@@ -34,10 +34,10 @@ def _load_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 def exoskeleton(session: Path, work: Path, trials: int) -> None:
     """The exoskeleton's side: run the next feedforward, log the trial, hand it over."""
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.io import atomic_write_bytes, csv_bytes
     from exo_ilc.reference import Reference
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = load_scenario()  # the paper's: patient masses x 1.2, eta on, Kp/Kv of eq. 20
     plant = build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms"))
@@ -61,13 +61,13 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
 
 @pytest.fixture(scope="module")
 def e2e(tmp_path_factory):
+    from exo_ilc.config.scenario import load_scenario
     from exo_ilc.io import csv_bytes
     from exo_ilc.reference import Reference
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
     from exo_ilc.sim.learning import run_learning
     from exo_ilc.sim.providers import law_providers
-    from exo_ilc.sim.scenarios import build_law
+    from exo_ilc.sim.setup import build_arms, build_plant
+    from exo_ilc.sim.setup import scenario_law as build_law
 
     work = tmp_path_factory.mktemp("e2e")
     ref = Reference.quintic(Q_FINAL, 5.0, 1e-3)

@@ -36,8 +36,8 @@ except ExoIlcInputError as exc:
 
 def exoskeleton(work: Path):
     """The paper's nonlinear arm (masses +20 %, eta of eq. 19) under computed torque + PD."""
-    from exo_ilc.scenario import load_scenario
-    from exo_ilc.sim.experiment import build_arms, build_plant
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import build_arms, build_plant
 
     scenario = load_scenario()
     return build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms")), scenario

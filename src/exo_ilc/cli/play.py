@@ -72,7 +72,7 @@ def run(args) -> int:
     port = args.port or None  # 0: the first free port from 7000, printed with the URL
     if args.serve:
         check_bind(args.host, port)
-    data = PlaybackData.from_run_dir(args.run_dir, args.plant, _iterations(args.iterations))
+    data = PlaybackData.from_path(args.run_dir, args.plant, _iterations(args.iterations))
     playback = build_playback(data, speed=args.speed, fps=args.fps)
     if args.html:
         path = playback.write_html(args.html)
@@ -105,11 +105,18 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "play",
         help="play a run back in meshcat (a self-contained HTML file or a loopback server)",
-        description="Play the recorded trials of a run folder back in meshcat: --html writes "
-        "a self-contained page; --serve runs a viewer until SIGINT / SIGTERM (exit 130 / 143).",
+        description="Play the recorded trials of a run folder (or of a session) back in "
+        "meshcat: --html writes a self-contained page; --serve runs a viewer until SIGINT / "
+        "SIGTERM (exit 130 / 143).",
     )
-    p.add_argument("run_dir", type=Path, help="folder written by `exo-ilc paper`")
-    p.add_argument("--iterations", default=None, help="e.g. 1,10,100 (default: all kept)")
+    p.add_argument(
+        "run_dir", type=Path, help="folder written by `exo-ilc paper`, or a session folder"
+    )
+    p.add_argument(
+        "--iterations",
+        default=None,
+        help="e.g. 1,10,100 (default: all kept); of a session, trial numbers",
+    )
     p.add_argument("--plant", choices=("nonlinear", "linearized"), default=None)
     p.add_argument("--speed", type=common.POSITIVE, default=1.0, help="1 = real time")
     p.add_argument("--fps", type=common.integer(1, 240), default=30, help="1 to 240 (30)")

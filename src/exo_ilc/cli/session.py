@@ -161,8 +161,49 @@ def _cmd_watch(args) -> int:
     return 0
 
 
+def _cmd_serve(args) -> int:
+    from exo_ilc.session.serve import serve
+
+    return serve(
+        args.dir,
+        args.inbox,
+        host=args.host,
+        port=args.port or 0,
+        settle=args.settle,
+        wait=args.wait,
+        log=lambda line: print(line, flush=True),
+    )
+
+
+def _cmd_report(args) -> int:
+    from exo_ilc.session.report import write_report
+
+    print(f"wrote {write_report(args.dir, args.html)}")
+    return 0
+
+
+def _cmd_exclude(args) -> int:
+    from exo_ilc.session.session import Session
+    from exo_ilc.session.status import exclusion_message
+
+    s = Session.open(args.dir, wait=args.wait)
+    print(exclusion_message(s.exclude(args.trial, args.reason)))
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from exo_ilc.session.check import check_session
+
+    report = check_session(args.dir)
+    if args.json:
+        print(json.dumps(report.to_json(), indent=1))
+    else:
+        print("\n".join(report.lines()))
+    return 0 if report.ok else 1
+
+
 def add_parser(sub) -> None:
-    """Register ``exo-ilc session new|add|status|watch`` on the top-level subparsers.
+    """Register ``exo-ilc session new|add|status|watch|serve|report|exclude|check``.
 
     Parameters
     ----------
@@ -174,7 +215,7 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser(
         "session",
-        help="a therapy session with a real exoskeleton: new, add, status, watch",
+        help="a therapy session: new, add, status, watch, serve, report, exclude, check",
         description=__doc__.split("\n\n", 1)[1].replace("``", ""),
     )
     cmds = p.add_subparsers(
@@ -254,3 +295,54 @@ def add_parser(sub) -> None:
     )
     q.add_argument("--once", action="store_true", help="handle what is complete, then stop")
     q.set_defaults(func=_cmd_watch)
+
+    q = cmds.add_parser(
+        "serve",
+        help="one warm process: take trials from an inbox, serve the therapist's page",
+        description="Keep the session's arm, law and kernels warm; add each complete trial "
+        "file of --inbox once (the same rules as watch; the other commands keep working "
+        "beside it) and serve a live page of the session on 127.0.0.1, until SIGINT / "
+        "SIGTERM (exit 130 / 143). One server per session.",
+    )
+    folder(q)
+    q.add_argument("--inbox", required=True, help="folder the exoskeleton drops trials into")
+    q.add_argument(
+        "--host",
+        type=common.host,
+        default="127.0.0.1",
+        help="IP address of the page (default 127.0.0.1, this machine only)",
+    )
+    q.add_argument(
+        "--port", type=common.port, default=0, help="the page's port (default: any free one)"
+    )
+    q.add_argument(
+        "--settle",
+        type=seconds,
+        default=2.0,
+        help=f"s of unchanged size without NAME.done, 0 to {MAX_WAIT:g} (default 2)",
+    )
+    q.set_defaults(func=_cmd_serve)
+
+    q = cmds.add_parser("report", help="the session as one self-contained HTML page")
+    folder(q)
+    q.add_argument("--html", required=True, help="the page to write")
+    q.set_defaults(func=_cmd_report)
+
+    q = cmds.add_parser(
+        "exclude", help="keep a trial out of the learning (the therapist's decision)"
+    )
+    folder(q)
+    q.add_argument("trial", type=common.integer(1, 10**6), help="trial number")
+    q.add_argument("--reason", required=True, help="why, kept with the time")
+    q.set_defaults(func=_cmd_exclude)
+
+    q = cmds.add_parser(
+        "check",
+        help="before trial 1: the reference against the joint ranges, speeds and torques",
+        description="Check the session's reference against the arm's joint ranges, speed "
+        "limits and effort limits (the torque along the reference on the nominal arm), with "
+        "margins. Exit 0: feasible; 1: a limit is exceeded.",
+    )
+    folder(q)
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.set_defaults(func=_cmd_check)

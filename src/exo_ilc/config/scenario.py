@@ -410,8 +410,6 @@ class Scenario:
         }
         return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=self.n_joints, options=options)
 
-    law = paper_law  # the name callers not yet moved to paper_law() use
-
     def disturbance(self) -> Disturbance:
         """eta(t): the paper's eq. (19) on its arm; on other arms none unless the file has one.
 

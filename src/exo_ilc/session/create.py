@@ -49,7 +49,7 @@ def session_scenario(config=None, urdf=None):
     Scenario
     """
     from exo_ilc.config.joints import arm_joint_names
-    from exo_ilc.scenario import load_scenario
+    from exo_ilc.config.scenario import load_scenario
 
     if urdf is None:
         return load_scenario(config)

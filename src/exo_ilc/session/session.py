@@ -240,7 +240,7 @@ class Session:
     def scenario(self):
         """The scenario the session's gains come from (the paper's, overridden by the config)."""
         if self._scenario is None:
-            from exo_ilc.scenario import load_scenario
+            from exo_ilc.config.scenario import load_scenario
 
             cfg = self.meta.get("config")
             if cfg:

@@ -12,11 +12,9 @@ from pathlib import Path
 
 from exo_ilc.config.scenario import Scenario
 from exo_ilc.sim.learning import LearningRun
-from exo_ilc.sim.setup import ScenarioArms, build_arms, build_plant, setup_run
+from exo_ilc.sim.setup import ScenarioArms, build_arms, setup_run
 
-# build_arms, build_plant and ScenarioArms are the run assembly's (exo_ilc.sim.setup),
-# importable from here as well.
-__all__ = ["run_scenario", "ScenarioResult", "ScenarioArms", "build_arms", "build_plant"]
+__all__ = ["run_scenario", "ScenarioResult"]
 
 
 @dataclass

@@ -303,3 +303,14 @@ def test_a_law_named_twice_is_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ExoIlcInputError, match="--laws: law 'pd_type' is named twice"):
         run_cohort(tmp_path / "c", 1, ["pd_type", "pd_type"], progress=False)
     assert not (tmp_path / "c").exists()
+
+
+def test_a_stored_task_edited_into_another_shape_is_computed_again(tmp_path):
+    _, config = short_config(tmp_path)
+    kw = dict(iterations=2, seed=3, workers=1, progress=False, config=config)
+    first = run_cohort(tmp_path / "c", 2, ["pd_type"], **kw)
+    damaged = sorted((tmp_path / "c" / "tasks").glob("*.json"))[0]
+    damaged.write_text('{"row": "a string", "seconds": "x"}')
+    again = run_cohort(tmp_path / "c", 2, ["pd_type"], resume=True, **kw)
+    assert (again.skipped, again.run.computed) == (1, 1)
+    assert again.csv_path.read_bytes() == first.csv_path.read_bytes()

@@ -55,3 +55,12 @@ def test_run_records_match_the_kept_trials():
         np.testing.assert_allclose(
             run.records["peak_abs_feedforward"][k - 1], np.abs(data.u_ff).max(axis=0)
         )
+
+
+def test_the_progress_bar_says_the_first_trial_may_compile(capsys):
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.sim.setup import setup_run
+
+    s = load_scenario().overridden({"run": {"duration": 0.5, "dt": 0.005}}, "test")
+    setup_run(s, "nonlinear").run(2, progress="nonlinear plant")
+    assert "trial 1 compiles the numba kernels unless cached" in capsys.readouterr().err

@@ -255,6 +255,20 @@ def check_laws(laws) -> tuple[str, ...]:
         raise ExoIlcInputError(f"--laws: {exc}") from None
 
 
+def _stored_row(store: TaskStore, key: str) -> bool:
+    """Whether the stored task ``key`` holds a whole cohort row; a damaged one is removed.
+
+    A task file edited by hand (a string for the row, a row without its columns) is computed
+    again instead of breaking cohort.csv.
+    """
+    value = store.get(key)
+    row = value.get("row") if isinstance(value, dict) else None
+    whole = isinstance(row, dict) and all(c in row for c in CSV_HEAD + CSV_TAIL)
+    if not whole:
+        store.path(key).unlink(missing_ok=True)
+    return whole
+
+
 def _claim_folder(out: Path, manifest: Path) -> dict | None:
     """The manifest of the cohort in ``out``, None for a new or empty folder.
 
@@ -363,7 +377,7 @@ def run_cohort(
     text = json.dumps(described, indent=2, sort_keys=True, allow_nan=True) + "\n"
     atomic_write_bytes(manifest, text.encode())
     tasks = cohort_tasks(cohort, laws, settings)
-    done = store.valid_keys()
+    done = {key for key in store.valid_keys() if _stored_row(store, key)}
     todo = [t for t in tasks if t.key not in done]
     outcome = run_tasks(
         todo,

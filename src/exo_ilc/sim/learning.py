@@ -233,6 +233,10 @@ def run_learning(
     bar = tqdm(
         range(1, iterations + 1), desc=label, disable=not progress, leave=False, mininterval=0.5
     )
+    first_note = ""
+    if getattr(plant, "engine", None) == "compiled":  # its first trial may compile
+        first_note = "trial 1 compiles the numba kernels unless cached: time left from trial 2"
+        bar.set_postfix_str(first_note, refresh=True)
 
     def iteration(k, u_ff):
         """One trial and the law's update: the iteration's row and the next feedforward."""
@@ -296,6 +300,8 @@ def run_learning(
                 if row["torque"] is not None:
                     run.torques[k] = row["torque"]
             history.append(row)
+            if first_note and k == 1:
+                bar.set_postfix_str("", refresh=False)
             u_ff = u_next
             if row["controller"] is not None:
                 plant.use_controller(row["controller"])

@@ -5,17 +5,12 @@ computed-torque loop of eq. (9) and the PD feedback of eq. (20) within a trial; 
 trials the session turns the recorded trial into the next feedforward ``u_ff`` with a law of
 the law registry (:mod:`exo_ilc.control.registry`).
 
-What ``next_feedforward.csv`` holds, on the reference's time grid ``t_k``:
-
-* ``u_ff1..3`` (rad/s^2): the learned outer-loop input of eq. (12), the open-loop part of
-  ``u = u_ff + Kp e + Kv ed``;
-* ``tau_ff1..3`` (N m): the torque this feedforward implies along the reference through the
-  session's model of the arm (:meth:`Session.tau_ff`, eq. 9 where the PD feedback is zero).
-
-Safety (:class:`SessionLimits`): a trial whose worst max |e| is more than ``growth_factor``
-times that of the best trial so far (and above ``growth_floor``), or whose update's tau_ff
-exceeds the effort limits, does not advance the session: ``next_feedforward.csv`` becomes the
-feedforward the best trial ran, and the trial's record says why.
+``next_feedforward.csv`` holds, on the reference's grid, ``u_ff1..N`` (rad/s^2, the learned
+outer-loop input of eq. 12) and ``tau_ff1..N`` (N m, the torque it implies along the
+reference through the session's model, :meth:`Session.tau_ff`). Safety
+(:class:`SessionLimits`): a trial whose worst max |e| is over ``growth_factor`` times the best
+trial's (and above ``growth_floor``) does not advance the session (the next feedforward is the
+one the best trial ran); an update over the effort limits is replaced by the nearest feasible.
 
 A law is called on the newest trial only; a law that needs the history or a model of the arm
 gets it through providers (``LawContext.providers``): ``"session_trials"`` returns the trials
@@ -38,16 +33,17 @@ import numpy as np
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.wrappers import TorqueGuard
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import read_csv_table, read_text_table, read_trial_csv, table_text
+from exo_ilc.io import read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
-from exo_ilc.session.create import plan_session, write_session
+from exo_ilc.session.create import plan_session, session_scenario, write_session
 from exo_ilc.session.formats import (
     FEEDFORWARD_COLUMNS,
     REFERENCE_COLUMNS,
     Feedforward,
     feedforward_bytes,
     read_feedforward,
+    read_session_reference,
     sha256_hex,
     utc_now,
 )
@@ -240,13 +236,17 @@ class Session:
     def scenario(self):
         """The scenario the session's gains come from (the paper's, overridden by the config)."""
         if self._scenario is None:
-            from exo_ilc.config.scenario import load_scenario
-
             cfg = self.meta.get("config")
             if cfg:
                 self.store.read_checked(cfg, self.meta.get("hashes", {}).get(cfg))
-            self._scenario = load_scenario(self.store.path(cfg) if cfg else None)
+            urdf = self.store.path(self.meta["arm"]["urdf"])
+            self._scenario = session_scenario(self.store.path(cfg) if cfg else None, urdf)
         return self._scenario
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """The names of the session's joints, in order (its files' columns)."""
+        return tuple(self.meta["arm"].get("joints") or self.model.joint_names)
 
     @property
     def reference(self) -> Reference:
@@ -254,10 +254,7 @@ class Session:
         if self._reference is None:
             name = "reference.csv"
             raw = self.store.read_checked(name, self.meta.get("hashes", {}).get(name))
-            path = self.store.reference_path
-            table = read_csv_table(path, REFERENCE_COLUMNS, text=table_text(path, raw))
-            d = table.data
-            self._reference = Reference(d[:, 0], d[:, 1:4], d[:, 4:7], d[:, 7:10], name="session")
+            self._reference = read_session_reference(self.store.reference_path, raw, self.joints)
         return self._reference
 
     @property
@@ -361,7 +358,9 @@ class Session:
 
     def _read_feedforward(self, name: str, records: list[dict]) -> Feedforward:
         sha = self.store.known_hashes(self.meta, records).get(name)
-        return read_feedforward(self.store.path(name), self.store.read_checked(name, sha))
+        return read_feedforward(
+            self.store.path(name), self.store.read_checked(name, sha), self.joints
+        )
 
     def records(self) -> list[dict]:
         """Every trial record (under the lock, after recovery)."""
@@ -413,7 +412,7 @@ class Session:
         name = f"trials/{record['sha256']}.csv"
         raw = self.store.read_checked(name, record["sha256"])
         path = self.store.path(name)
-        return read_trial_csv(path, text=table_text(path, raw))
+        return read_trial_csv(path, text=table_text(path, raw), joints=self.joints)
 
     def next_feedforward(self) -> Feedforward:
         """The feedforward the next trial must run (``DIR/next_feedforward.csv``)."""
@@ -481,7 +480,7 @@ class Session:
             )
         text = read_text_table(path, self.limits.max_file_bytes)
         raw = text.encode()
-        table = read_trial_csv(path, text=text)
+        table = read_trial_csv(path, text=text, joints=self.joints)
         ref = self.reference
         check_positions(table, self.model, self.limits, ref)
         check_trial_values(table, self.limits, self.effort_limit)

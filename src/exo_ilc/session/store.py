@@ -326,7 +326,7 @@ class SessionStore:
                 rec = json.loads(path.read_bytes())
             except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise ExoIlcInputError(f"{path}: damaged record: not valid JSON: {exc}") from None
-            out.append(check_record(path, rec, k))
+            out.append(check_record(path, rec, k, n=None))  # lists agree in length
         return out
 
     def write_record(self, k: int, record: dict) -> Path:

@@ -593,3 +593,16 @@ def test_failed_new_leaves_no_folder(tmp_path):
     with pytest.raises(ExoIlcInputError, match="outside the joint's limits"):
         Session.create(tmp_path / "E", f)
     assert not (tmp_path / "E" / "session.json").exists()
+
+
+def test_a_bound_on_the_change_of_torque_between_trials_holds(tmp_path):
+    """[law] max_torque_change: tau_ff of the next feedforward within that many N m of the last."""
+    cfg = tmp_path / "gentle.toml"
+    cfg.write_text("[law]\nmax_torque_change = 0.2\n")
+    s = make_session(tmp_path / "S", config=cfg)
+    before = read_feedforward(s.root / "next_feedforward.csv")
+    r = s.add(synthetic_trial(s, tmp_path / "a.csv", scale=0.2))  # asks for a large update
+    assert r.accepted
+    after = read_feedforward(s.root / "next_feedforward.csv")
+    step = np.abs(after.tau_ff - before.tau_ff).max()
+    assert 0.05 < step <= 0.2 + 1e-9

@@ -107,3 +107,21 @@ def test_a_session_reference_missing_a_joint_is_one_line(tmp_path):
 
     with pytest.raises(ExoIlcInputError, match=r"ref.csv: line 1: missing column 'q4' \(or 'q_wri"):
         _four_joint_plan(tmp_path, "q1,q2,q3")
+
+
+def test_effort_limits_scale_with_body_mass_unless_given(tmp_path):
+    import json
+
+    from exo_ilc.session.session import Session
+    from tests.test_session import write_reference
+
+    ref = tmp_path / "ref.csv"
+    write_reference(ref)
+    Session.create(tmp_path / "A", ref, body_mass=80.0, height=1.8)
+    limits = json.loads((tmp_path / "A" / "session.json").read_text())["effort_limit"]
+    assert limits == pytest.approx([40.0 * 1.6, 40.0 * 1.6, 30.0 * 1.6])  # 80 kg / 50 kg
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[nonlinear]\neffort_limit = [20.0, 21.0, 22.0]\n")
+    Session.create(tmp_path / "B", ref, config=cfg, body_mass=80.0, height=1.8)
+    limits = json.loads((tmp_path / "B" / "session.json").read_text())["effort_limit"]
+    assert limits == [20.0, 21.0, 22.0]  # the patient's own

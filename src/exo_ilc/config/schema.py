@@ -105,6 +105,7 @@ SCHEMA = {
         "sign_deadband": number(0.0, 1.0),
         "forgetting_rate": number(0.0, 1.0),
         "forgetting_cutoff_hz": number(0.0, 1e4, open_lo=True),
+        "max_torque_change": number(0.0, 1e4),
         "M": _SCHEDULE,
         "M1": _SCHEDULE,
         "M2": _SCHEDULE,

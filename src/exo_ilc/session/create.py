@@ -32,6 +32,38 @@ from exo_ilc.session.store import FORMAT, SessionStore
 __all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf", "session_scenario"]
 
 
+#: The body mass the generated arm's effort limits are for (the paper's arm: 40, 40, 30 N m).
+LIMITS_BODY_MASS = 50.0
+
+
+def session_effort_limit(plan, model) -> list[float]:
+    """A session's effort limits (N m per joint): the rule, in order.
+
+    1. ``[nonlinear] effort_limit`` of the session's config, when it gives them (per patient);
+    2. for an arm built from the patient's body mass (no ``--urdf``), the generated arm's
+       limits scaled by ``body mass / 50 kg`` (the limits are a 50 kg patient's: a heavier
+       arm needs, and bears, proportionally more torque);
+    3. the URDF's ``<limit effort>``.
+
+    Parameters
+    ----------
+    plan : SessionPlan
+    model : ArmModel
+        The session's arm.
+
+    Returns
+    -------
+    list of float
+    """
+    given = plan.scenario.config["nonlinear"]["effort_limit"]
+    if given:
+        return [float(v) for v in given]
+    limits = model.effort_limit.astype(float)
+    if plan.body_mass is not None:
+        limits = limits * (float(plan.body_mass) / LIMITS_BODY_MASS)
+    return limits.tolist()
+
+
 def session_scenario(config=None, urdf=None):
     """The scenario of a session: the config's (or the paper's), for the session's arm.
 
@@ -130,6 +162,8 @@ class SessionPlan:
         The law's parameters.
     limits : SessionLimits
         What trials must satisfy.
+    body_mass : float or None
+        The patient's body mass (kg) of an arm built from it (None with a URDF).
     """
 
     reference: Reference
@@ -144,6 +178,7 @@ class SessionPlan:
     law: str
     params: dict
     limits: SessionLimits
+    body_mass: float | None = None
 
 
 def plan_session(
@@ -231,8 +266,9 @@ def plan_session(
     if urdf is None:
         from exo_ilc.arm import arm_from_anthropometry
 
+        body_mass = arm_cfg["body_mass"] if body_mass is None else body_mass
         params_arm = arm_from_anthropometry(
-            arm_cfg["body_mass"] if body_mass is None else body_mass,
+            body_mass,
             arm_cfg["height"] if height is None else height,
             sex=sex,
             table=table,
@@ -251,6 +287,7 @@ def plan_session(
         name,
         params,
         limits,
+        body_mass if urdf is None else None,
     )
 
 
@@ -308,7 +345,7 @@ def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPl
             atomic_write_bytes(root / config_input, plan.config_raw)
         ref_bytes = reference_bytes(ref)
         atomic_write_bytes(store.reference_path, ref_bytes)
-        effort = plan.scenario.config["nonlinear"].get("effort_limit") or []
+        effort = session_effort_limit(plan, model)
         meta = {
             "format": FORMAT,
             "created": utc_now(),
@@ -331,7 +368,7 @@ def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPl
                 "sha256": sha256_hex(urdf_file.read_bytes()),
                 "joints": list(model.joint_names),
             },
-            "effort_limit": list(map(float, effort)) or model.effort_limit.tolist(),
+            "effort_limit": effort,
             "limits": asdict(plan.limits),
             "tolerance": plan.scenario.tolerance,
             "initial_feedforward": store.feedforward_name(0),

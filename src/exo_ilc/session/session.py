@@ -322,7 +322,8 @@ class Session:
                     "a session needs the exoskeleton's own PD gains"
                 )
             limits = torque_map_along(self.model, ref.q, ref.qd, self.effort_limit)
-            self._law = TorqueGuard(law, limits)
+            change = self.scenario.config["law"]["max_torque_change"] or None  # [law] N m
+            self._law = TorqueGuard(law, limits, change)
         return self._law
 
     def _tolerance(self) -> float:

@@ -140,6 +140,18 @@ class RunOutcome:
     seconds: float = 0.0
     interrupted: bool = False
 
+    def raise_first_failure(self) -> None:
+        """Raise the first failed task's exception (unless the run was interrupted).
+
+        For the commands whose every task must succeed (``compare``, ``study``); a cohort
+        reports its failures instead.
+        """
+        if self.failures and not self.interrupted:
+            first = self.failures[0]
+            if first.exception is not None:
+                raise first.exception
+            raise RuntimeError(f"{first.label}: {first.error}")
+
 
 class TaskStore:
     """Results stored one JSON file per task in a folder, written atomically.

@@ -239,9 +239,5 @@ def compare(
         progress="compare" if progress else False,
         stop_when=_interrupted,
     )
-    if outcome.failures and not outcome.interrupted:  # as before: an error stops the command
-        first = outcome.failures[0]
-        if first.exception is not None:
-            raise first.exception
-        raise RuntimeError(f"{first.label}: {first.error}")
+    outcome.raise_first_failure()  # an error stops the command
     return [outcome.results[t.key] for t in tasks if t.key in outcome.results]

@@ -102,11 +102,7 @@ def ambiguity_study(
         progress="option study" if progress else False,
         stop_when=_interrupted,
     )
-    if outcome.failures and not outcome.interrupted:
-        first = outcome.failures[0]
-        if first.exception is not None:
-            raise first.exception
-        raise RuntimeError(f"{first.label}: {first.error}")
+    outcome.raise_first_failure()  # an error stops the command
     rows = (outcome.results.get(t.key) for t in tasks)
     return [row for row in rows if row is not None]
 

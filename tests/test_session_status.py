@@ -196,3 +196,16 @@ def test_exclusion_is_append_only_and_refuses_bad_requests(session):
     rows = json.loads(json.dumps(session.status().to_json()))["trials"]
     assert [r["excluded"] for r in rows] == ["the patient sneezed", None]
     assert session.status().best_trial == 2
+
+
+def test_excluding_an_earlier_trial_leaves_what_runs_next_and_its_reason(tmp_path):
+    from tests.test_session import make_session, synthetic_trial
+
+    s = make_session(tmp_path / "S", law="norm_optimal")
+    for k in range(3):
+        s.add(synthetic_trial(s, tmp_path / f"t{k}.csv", scale=1e-2 / (k + 1), seed=k))
+    before = s.status()
+    s.exclude(1, "pushed")
+    after = s.status()
+    assert after.to_json()["next_feedforward"] == before.to_json()["next_feedforward"]
+    assert after.table().splitlines()[-1] == before.table().splitlines()[-1]

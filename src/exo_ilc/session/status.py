@@ -220,7 +220,7 @@ class SessionStatus:
         nxt = records[-1]["next_feedforward"] if records else meta["initial_feedforward"]
         src = records[-1]["next_source"] if records else "the law's initial feedforward"
         latest = [x for x in exclusions if x["after_trial"] == len(records)]
-        if latest:
+        if latest and latest[-1]["next_feedforward"] != nxt:  # it changed what runs next
             nxt = latest[-1]["next_feedforward"]
             src = f"trial {latest[-1]['trial']} excluded: the feedforward it ran"
         return cls(root, law, rows, nxt, src, tolerance=tolerance)

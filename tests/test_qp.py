@@ -217,3 +217,27 @@ def test_qp_step_satisfies_kkt_and_matches_a_dense_solution():
     assert ref.success
     np.testing.assert_allclose(du, unpack(ref.x), atol=1e-5)
     np.testing.assert_allclose(info["predicted_error"][:, 0], e[:, 0] - Pq[0] @ du[:, 0], atol=1e-7)
+
+
+def test_a_correction_that_runs_away_falls_back_to_the_scaled_step(clipped_trial, monkeypatch):
+    """When correcting sample by sample makes the step's states grow without bound (limits
+    falling below the last trial's torques did that, from trial 39 of fatigue), the solver's
+    step is scaled back until its predicted torque is within the limits instead."""
+    arm, ref, lim, data = clipped_trial
+    tmap = ComputedTorqueMap(arm, 0.5 * lim)(data)
+    law = ConstrainedNormOptimal(FB, ref.dt, ref.t.size, None)
+    qp, N, n = law.qp, ref.t.size, 3
+    a = data.u
+    du = np.full((N, n), 40.0)  # a large step: over the limits
+    predicted = qp.predicted_torque(du, a, tmap)
+    stable = qp.state_matrices(None)
+    unstable = (np.broadcast_to(3.0 * np.eye(2 * n), stable[0].shape), stable[1])
+    monkeypatch.setattr(qp, "state_matrices", lambda state=None: unstable)
+    out, info = qp.enforce_limits(du, a, tmap, predicted=predicted)
+    assert np.all(np.isfinite(out)) and 0.0 <= info["step_scale"] < 1.0
+    np.testing.assert_allclose(out, info["step_scale"] * du)
+    monkeypatch.undo()
+    tau = qp.predicted_torque(out, a, tmap)[0]
+    base = tmap.torque(a)
+    fixable = np.abs(base) <= 0.5 * lim
+    assert np.all(np.abs(tau)[fixable] <= np.broadcast_to(0.5 * lim, tau.shape)[fixable] + 1e-9)

@@ -37,12 +37,51 @@ from exo_ilc.control.lifted import closed_loop_filters
 from exo_ilc.control.torque_limits import LIMIT_RTOL, TorqueMap, torque_excess
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["LiftedQP"]
+__all__ = ["LiftedQP", "feasible_scale", "MAX_STEP_DQ"]
 
 
 def _solved(res) -> bool:
     """Whether an OSQP result holds a usable (solved, finite) primal solution."""
     return res.x is not None and "solved" in res.info.status and bool(np.all(np.isfinite(res.x)))
+
+
+#: The largest position change (rad) a corrected step may predict before the correction is
+#: taken as run away: far outside the re-linearization's validity.
+MAX_STEP_DQ = 1.0
+
+
+def feasible_scale(base: np.ndarray, tau: np.ndarray, bound: np.ndarray) -> float:
+    """The largest ``alpha`` in [0, 1] with ``|base + alpha (tau - base)| <= bound``.
+
+    The predicted torque is affine in the step, so scaling the step scales its change of
+    torque. Samples where ``base`` itself is over the bound (the limits fell below the last
+    trial's torque) cannot be helped by scaling and are left out.
+
+    Parameters
+    ----------
+    base : (N, n) array
+        The torque with no step (N m).
+    tau : (N, n) array
+        The torque with the whole step (N m).
+    bound : (N, n) or (n,) array
+        The limits (N m).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> feasible_scale(np.zeros((1, 1)), np.full((1, 1), 4.0), np.ones(1))
+    0.25
+    """
+    bound = np.broadcast_to(bound, base.shape)
+    d = np.where(np.isfinite(tau), tau - base, np.inf)
+    ok = np.abs(base) <= bound
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(d > 0, (bound - base) / d, np.where(d < 0, (-bound - base) / d, np.inf))
+    room = np.where(ok, room, np.inf)
+    return float(np.clip(np.min(room, initial=1.0), 0.0, 1.0))
 
 
 class LiftedQP:
@@ -522,14 +561,27 @@ class LiftedQP:
         phi, gam = self.state_matrices(state)
         S = self._torque_rows(tmap)
         base = tmap.torque(a)
+        given, tau_given = np.asarray(du, float), tau
         du = np.array(du, float, copy=True)
         x = x.copy()
-        for k in range(k0, self.N):
-            if k > k0:
-                x[k] = phi[k - 1] @ x[k - 1] + gam[k - 1] @ du[k - 1]
-            t = base[k] + tmap.A[k] @ du[k] + S[k] @ x[k]
-            over = np.abs(t) > bound[k]
-            if over.any():
-                du[k] += np.linalg.solve(tmap.A[k], np.clip(t, -bound[k], bound[k]) - t)
-                done += over
-        return du, {"limit_excess": worst, "projected_samples": done, "dq": x[:, :n]}
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(k0, self.N):
+                if k > k0:
+                    x[k] = phi[k - 1] @ x[k - 1] + gam[k - 1] @ du[k - 1]
+                t = base[k] + tmap.A[k] @ du[k] + S[k] @ x[k]
+                over = np.abs(t) > bound[k]
+                if over.any():
+                    du[k] += np.linalg.solve(tmap.A[k], np.clip(t, -bound[k], bound[k]) - t)
+                    done += over
+        sane = np.all(np.isfinite(du)) and np.all(np.isfinite(x))
+        if sane and np.abs(x[:, :n]).max() <= MAX_STEP_DQ:
+            return du, {"limit_excess": worst, "projected_samples": done, "dq": x[:, :n]}
+        # The correction ran away (its states grow without bound, as when the limits fall
+        # below what the last trial needed): the solver's step, scaled back until its
+        # predicted torque is within the limits, instead.
+        alpha = feasible_scale(base, tau_given, bound)
+        info = {"limit_excess": worst, "projected_samples": done, "step_scale": alpha}
+        return alpha * given, {
+            **info,
+            "dq": alpha * self.predicted_torque(given, a, tmap, state)[1][:, :n],
+        }

@@ -142,7 +142,7 @@ def bare_pinocchio_loop(arm: ArmModel, steps: int) -> None:
 
 # ----------------------------------------------------------------------------- figures
 def bench_linearized(scenario, iterations: int, repeat: int) -> dict:
-    ref, fb, law = scenario.reference(), scenario.feedback(), scenario.law
+    ref, fb, law = scenario.reference(), scenario.feedback(), scenario.paper_law
     plant = LinearizedPlant(3, scenario.disturbance())
     project = best_of(lambda: run_learning(plant, law(), fb, ref, iterations), repeat)
     base_err = baseline_linearized(scenario, 1)  # warm-up and agreement check

@@ -50,7 +50,7 @@ def test_linearized_plant_matches_per_sample_loop():
 def test_nonlinear_equals_linearized_over_100_iterations():
     """Nominal model = plant: computed torque makes qdd = u + eta exactly (eq. 10, 11)."""
     scenario = load_scenario()
-    ref, law = scenario.reference(), scenario.law
+    ref, law = scenario.reference(), scenario.paper_law
     arm = ArmModel.load(ARM_URDF)
     keep = range(1, 101)
     lin = run_learning(LinearizedPlant(3, PAPER_DISTURBANCE), law(), FB, ref, 100, keep=keep)

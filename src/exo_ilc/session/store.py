@@ -56,7 +56,7 @@ from pathlib import Path
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes
-from exo_ilc.session.schema import FORMAT, check_meta, check_name, check_record
+from exo_ilc.session.schema import FORMAT, check_meta, check_name, check_record, meta_joints
 
 __all__ = [
     "FORMAT",
@@ -314,6 +314,7 @@ class SessionStore:
         folder = self.root / "records"
         if not folder.is_dir():
             return []
+        n = meta_joints(self.read_meta())  # every per-joint list holds one entry a joint
         numbers = sorted(int(m.group(1)) for p in folder.iterdir() if (m := _RECORD.match(p.name)))
         out = []
         for i, k in enumerate(numbers, start=1):
@@ -326,7 +327,7 @@ class SessionStore:
                 rec = json.loads(path.read_bytes())
             except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise ExoIlcInputError(f"{path}: damaged record: not valid JSON: {exc}") from None
-            out.append(check_record(path, rec, k, n=None))  # lists agree in length
+            out.append(check_record(path, rec, k, n))
         return out
 
     def write_record(self, k: int, record: dict) -> Path:

@@ -166,10 +166,15 @@ def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_p
     html = pb.write_html(tmp_path / "fast.html")
     # 1 s of animation; the scene arrives asynchronously (virtual time passes meanwhile), so
     # the budget is generous: once the animation has ended nothing renders and time is cheap.
-    dom = _chromium(html, int(pb.duration * 1000) + 30_000, "--dump-dom").stdout
-    cue = re.search(r'<div id="exo-ilc-cue"[^>]*>(.*?)</div>', dom, re.S)
-    assert cue, "no cue in the page"
-    text = re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", cue.group(1)))
+    # On a loaded machine the frames come slower than virtual time: a budget that ends
+    # before the last frame shows a cue still on its way, so a longer one is tried then.
+    for budget in (30_000, 120_000, 300_000):
+        dom = _chromium(html, int(pb.duration * 1000) + budget, "--dump-dom").stdout
+        cue = re.search(r'<div id="exo-ilc-cue"[^>]*>(.*?)</div>', dom, re.S)
+        assert cue, "no cue in the page"
+        text = re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", cue.group(1)))
+        if "t = 5.0 s" in text:
+            break
     assert "iteration 3 t = 5.0 s" in text, text
 
 

@@ -59,6 +59,28 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
         subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
 
 
+def run_exoskeleton(script, session: Path, work: Path, trials: int) -> tuple[dict, str]:
+    """Run ``script`` as the exoskeleton's own process against ``session`` (files only).
+
+    Returns the session's ``status --json`` afterwards and the process's output.
+    """
+    exo = subprocess.run(
+        [sys.executable, str(script), str(session), str(work), str(trials)],
+        env=env(),
+        capture_output=True,
+        text=True,
+    )
+    assert exo.returncode == 0, exo.stderr[-3000:]
+    status = subprocess.run(
+        [EXO_ILC, "session", "status", str(session), "--json"],
+        check=True,
+        env=env(),
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(status.stdout), exo.stdout
+
+
 @pytest.fixture(scope="module")
 def e2e(tmp_path_factory):
     from exo_ilc.config.scenario import load_scenario
@@ -81,21 +103,7 @@ def e2e(tmp_path_factory):
         env=env(),
         capture_output=True,
     )
-    exo = subprocess.run(
-        [sys.executable, __file__, str(session), str(work), str(TRIALS)],
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    assert exo.returncode == 0, exo.stderr[-3000:]
-    status = subprocess.run(
-        [EXO_ILC, "session", "status", str(session), "--json"],
-        check=True,
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    doc = json.loads(status.stdout)
+    doc, log = run_exoskeleton(__file__, session, work, TRIALS)
     # the same law on the same plant, in this process, on the session's reference
     scenario = load_scenario()
     plant = build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms_in_process"))
@@ -104,7 +112,7 @@ def e2e(tmp_path_factory):
     providers = law_providers(plant, sref)  # the learned laws' patient model
     law, feedback = build_law(scenario, doc["law"], providers=providers)  # the session's law
     run = run_learning(plant, law, feedback, sref, TRIALS)
-    return doc, run, exo.stdout
+    return doc, run, log
 
 
 def test_session_errors_equal_an_in_process_run(e2e):

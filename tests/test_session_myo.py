@@ -23,6 +23,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from tests.test_session import EXO_ILC, env  # noqa: E402
+from tests.test_session_e2e import run_exoskeleton  # noqa: E402
 
 TRIALS = 3
 DURATION, DT = 0.5, 0.004
@@ -94,21 +95,8 @@ def myo_session(tmp_path_factory):
     new = [EXO_ILC, "session", "new", str(session), "--reference", str(work / "reference.csv")]
     new += ["--config", str(work / "myo.toml")]
     subprocess.run(new, check=True, env=env(), capture_output=True)
-    exo = subprocess.run(
-        [sys.executable, __file__, str(session), str(work), str(TRIALS)],
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    assert exo.returncode == 0, exo.stderr[-3000:]
-    status = subprocess.run(
-        [EXO_ILC, "session", "status", str(session), "--json"],
-        check=True,
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    return session, json.loads(status.stdout), exo.stdout
+    doc, log = run_exoskeleton(__file__, session, work, TRIALS)
+    return session, doc, log
 
 
 def test_every_trial_is_accepted_and_the_error_falls(myo_session):

@@ -25,7 +25,7 @@ from lxml import etree
 
 from exo_ilc.arm import ArmParameters, LimbParameters, Segment
 from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
-from exo_ilc.io import atomic_write_bytes, captured_stderr_fd
+from exo_ilc.io import atomic_write_bytes, captured_stderr_fd, check_outside_session
 from exo_ilc.meshes import MissingMeshWarning, package_dirs, resolve_mesh
 
 __all__ = [
@@ -207,6 +207,8 @@ def write_arm_urdf(params: ArmParameters | LimbParameters, path: str | os.PathLi
     path = Path(path)
     if path.suffix != ".urdf":
         raise ExoIlcInputError(f"URDF output path must end in .urdf, got {str(path)!r}")
+    check_outside_session(path, "--out")
+    check_outside_session(path.parent / "meshes" / "x.obj", "--out")
     text = arm_urdf_text(params)
     for seg in params.segments:
         obj = trimesh.exchange.obj.export_obj(_frustum_mesh(seg), include_normals=False)

@@ -70,6 +70,10 @@ def run(args) -> int:
     if not args.html and not args.serve:
         raise ExoIlcInputError("play: give --html FILE or --serve")
     port = args.port or None  # 0: the first free port from 7000, printed with the URL
+    if args.html:
+        from exo_ilc.io import check_outside_session
+
+        check_outside_session(args.html, "--html")
     if args.serve:
         check_bind(args.host, port)
     data = PlaybackData.from_path(args.run_dir, args.plant, _iterations(args.iterations))

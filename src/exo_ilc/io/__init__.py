@@ -16,7 +16,14 @@ Every public name of these modules is importable from :mod:`exo_ilc.io` itself.
 from __future__ import annotations
 
 from exo_ilc.io.atomic import atomic_write_bytes, captured_stderr_fd, fsync_directory
-from exo_ilc.io.run_folder import RUN_MARKER, RunFolder, open_run_folder, read_run_marker
+from exo_ilc.io.run_folder import (
+    RUN_MARKER,
+    SESSION_FILE,
+    RunFolder,
+    check_outside_session,
+    open_run_folder,
+    read_run_marker,
+)
 from exo_ilc.io.tables import (
     MAX_SAMPLES,
     MAX_TABLE_BYTES,
@@ -56,6 +63,8 @@ __all__ = [
     "write_trajectories",
     "read_trajectories",
     "RUN_MARKER",
+    "SESSION_FILE",
+    "check_outside_session",
     "RunFolder",
     "open_run_folder",
     "read_run_marker",

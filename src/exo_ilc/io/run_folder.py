@@ -11,13 +11,24 @@ from pathlib import Path
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io.atomic import atomic_write_bytes, fsync_directory
 
-__all__ = ["RUN_MARKER", "PREVIOUS_RUN", "RunFolder", "open_run_folder", "read_run_marker"]
+__all__ = [
+    "RUN_MARKER",
+    "PREVIOUS_RUN",
+    "SESSION_FILE",
+    "RunFolder",
+    "check_outside_session",
+    "open_run_folder",
+    "read_run_marker",
+]
 
 #: The marker of a folder written by an exo-ilc command (JSON: kind, complete, files -- the
 #: top-level names it wrote -- and entries: every file under them with its size and mtime).
 RUN_MARKER = ".exo-ilc-run"
 #: Where the files of the run being replaced wait until the new run's outputs are written.
 PREVIOUS_RUN = ".exo-ilc-previous"
+#: The file that makes a folder a session folder (``exo_ilc.session.store``): no command
+#: writes under such a folder except through the session's own store.
+SESSION_FILE = "session.json"
 
 
 @dataclass
@@ -136,6 +147,48 @@ def read_run_marker(folder: str | os.PathLike) -> dict | None:
     if not isinstance(data, dict) or not isinstance(data.get("files"), list):
         return None
     return data
+
+
+def check_outside_session(path: str | os.PathLike, option: str) -> Path:
+    """Refuse an output file that would land inside a session folder.
+
+    Parameters
+    ----------
+    path : path-like
+        The file a command is about to write (``--html``, ``--out``).
+    option : str
+        The option that named it, for the message.
+
+    Returns
+    -------
+    Path
+        ``path``, unchanged.
+
+    Raises
+    ------
+    ExoIlcInputError
+        ``path`` (its symbolic links followed) is inside a folder holding
+        :data:`SESSION_FILE`: one line naming the option and the session; nothing is written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> s = Path(tempfile.mkdtemp())
+    >>> _ = (s / SESSION_FILE).write_text("{}")
+    >>> check_outside_session(s / "records" / "000001.json", "--html")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: --html ...: inside the session folder ...; ...
+    """
+    path = Path(path)
+    target = path.resolve()
+    for folder in (target.parent, *target.parent.parents):
+        if (folder / SESSION_FILE).is_file():
+            raise ExoIlcInputError(
+                f"{option} {str(path)!r}: inside the session folder {str(folder)!r}, whose "
+                "files only the session's own commands write; choose a path outside it"
+            )
+    return path
 
 
 def open_run_folder(

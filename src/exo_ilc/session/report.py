@@ -214,15 +214,21 @@ def write_report(root, html_path) -> Path:
     root : path-like
         The session folder.
     html_path : path-like
-        The HTML file to write (atomically).
+        The HTML file to write (atomically), outside every session folder.
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    ExoIlcInputError
+        Not a session, or ``html_path`` inside a session folder (nothing is written).
     """
-    from exo_ilc.io import atomic_write_bytes
+    from exo_ilc.io import atomic_write_bytes, check_outside_session
     from exo_ilc.session.session import Session
 
+    check_outside_session(html_path, "--html")
     session = Session.open(root)
     data = page_data(session)
     playback = last_trial_playback(session)

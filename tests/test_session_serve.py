@@ -17,7 +17,8 @@ import pytest
 
 from exo_ilc.session.session import Session
 from tests.test_session import EXO_ILC, env, make_session
-from tests.test_viz import CHROMIUM, _listening_addresses
+from tests.test_viz import _listening_addresses
+from tests.tools import CHROMIUM, need
 
 COLUMNS = ["t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qdd1", "qdd2", "qdd3"]
 COLUMNS += ["tau1", "tau2", "tau3"]
@@ -173,7 +174,9 @@ def test_exclusion_from_the_page(served, tmp_path):
     drop(inbox, plant_trial(session, plant, scenario, tmp_path / "trial_1.csv"))
     wait_records(session.root, 1)
     body = json.dumps({"trial": 1, "reason": "shoulder spasm"}).encode()
-    req = urllib.request.Request(url + "api/exclude", data=body, method="POST")
+    req = urllib.request.Request(
+        url + "api/exclude", data=body, method="POST", headers={"Content-Type": "application/json"}
+    )
     with urllib.request.urlopen(req, timeout=60) as resp:
         x = json.loads(resp.read())
     assert x["trial"] == 1 and x["reason"] == "shoulder spasm" and x["new"]
@@ -181,10 +184,16 @@ def test_exclusion_from_the_page(served, tmp_path):
     assert state["trials"][0]["verdict"] == "excluded"
     assert state["trials"][0]["reason"] == "shoulder spasm"
     assert state["next"]["file"] == session.meta["initial_feedforward"]
-    bad = urllib.request.Request(url + "api/exclude", data=b'{"trial": 9}', method="POST")
+    bad = urllib.request.Request(
+        url + "api/exclude",
+        data=b'{"trial": 9, "reason": "x"}',
+        method="POST",
+        headers={"Content-Type": "application/json"},
+    )
     with pytest.raises(urllib.error.HTTPError) as err:
         urllib.request.urlopen(bad, timeout=60)
     assert err.value.code == 400
+    assert "9" in json.loads(err.value.read())["error"]
 
 
 # ---------------------------------------------------------------------------- the page
@@ -271,8 +280,8 @@ def until(condition, timeout: float, step: float = 0.05):
     return condition()
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium: `apt-get install chromium`")
 def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served, tmp_path):
+    need("chromium", CHROMIUM, "apt-get install chromium")
     session, inbox, plant, scenario, proc, url = served
     out = tmp_path / "out"
     out.mkdir()

@@ -13,6 +13,15 @@ page (:mod:`exo_ilc.session.report`) on loopback:
   ``GET /playback`` the meshcat playback of the last trial;
 * ``POST /api/exclude`` ``{"trial": k, "reason": "..."}``: :meth:`Session.exclude`.
 
+What another web page in the therapist's browser could try is refused: every request must
+name this server in its ``Host`` (:func:`host_allowed`: no DNS rebinding), and the exclusion
+must come as ``application/json`` (a cross-site form or ``no-cors`` fetch cannot send it
+without a preflight, which is never granted) from the page's own origin when the browser
+names one. Bodies are read up to :data:`MAX_BODY` bytes whatever the headers say (a
+``Content-Length`` is required; chunked bodies are refused), each connection is closed after
+:data:`CONNECTION_TIMEOUT` s of silence, at most :data:`MAX_CONNECTIONS` are served at once,
+and a client that leaves early is one line in the log.
+
 Only one server runs per session: it holds ``DIR/.server`` (``fcntl.flock``, released by the
 kernel when the process dies) and a second one is refused with one line. SIGINT / SIGTERM
 stop it after the add in progress, with one line.
@@ -23,10 +32,12 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import ipaddress
 import json
 import os
+import socket
+import sys
 import threading
-import warnings
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -34,10 +45,19 @@ from pathlib import Path
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.report import last_trial_playback, page_data, page_html, version
 from exo_ilc.session.session import Session
+from exo_ilc.session.status import printable_name
 from exo_ilc.session.store import LOCK_WAIT
-from exo_ilc.session.watch import check_watch_arguments, watch
+from exo_ilc.session.watch import check_inbox, check_watch_arguments, watch
 
-__all__ = ["LOOPBACK", "SessionServer", "server_lock", "serve"]
+__all__ = [
+    "LOOPBACK",
+    "MAX_BODY",
+    "SessionServer",
+    "host_allowed",
+    "exclusion_request",
+    "server_lock",
+    "serve",
+]
 
 LOOPBACK = "127.0.0.1"
 
@@ -143,8 +163,154 @@ class SessionServer:
             return self._playback[1]
 
 
-def _handler(server: SessionServer, log: Callable[[str], None]):
+#: Largest request body (bytes): an exclusion is a trial number and one line of reason.
+MAX_BODY = 65536
+#: Longest reason for an exclusion (characters).
+MAX_REASON = 500
+#: Seconds a connection may stay silent before the server closes it.
+CONNECTION_TIMEOUT = 10.0
+#: Connections served at once; further ones are closed at once until one ends.
+MAX_CONNECTIONS = 32
+
+
+class RequestRefused(Exception):
+    """A request the server answers with ``status`` and one line, without acting on it."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+def host_allowed(value: str | None, host: str, port: int) -> bool:
+    """Whether a request's ``Host`` header names this server (no DNS-rebinding page does).
+
+    Parameters
+    ----------
+    value : str or None
+        The request's ``Host`` header.
+    host : str
+        The address the server listens on (``--host``).
+    port : int
+        Its port.
+
+    Returns
+    -------
+    bool
+        True for ``NAME:PORT`` with NAME 127.0.0.1, localhost, [::1] or ``host`` itself (IPv6
+        in brackets); on a wildcard address (0.0.0.0, ::) also any IP address literal. A
+        name a DNS server answers for (``attacker.example``) is never allowed.
+
+    Examples
+    --------
+    >>> host_allowed("localhost:8000", "127.0.0.1", 8000)
+    True
+    >>> host_allowed("attacker.example:8000", "127.0.0.1", 8000)
+    False
+    """
+    name, sep, given = (value or "").strip().lower().rpartition(":")
+    if not sep or given != str(port):
+        return False
+    if name in ("127.0.0.1", "localhost", "[::1]", f"[{host}]" if ":" in host else host):
+        return True
+    if host in ("0.0.0.0", "::"):
+        try:
+            ipaddress.ip_address(name[1:-1] if name.startswith("[") else name)
+        except ValueError:
+            return False
+        return True
+    return False
+
+
+def exclusion_request(body: bytes) -> tuple[int, str]:
+    """The trial and reason of an ``/api/exclude`` body, checked strictly.
+
+    Parameters
+    ----------
+    body : bytes
+        The request's body: a JSON object ``{"trial": k, "reason": "..."}``, nothing else.
+
+    Returns
+    -------
+    (int, str)
+
+    Raises
+    ------
+    RequestRefused
+        400 naming what is wrong: not JSON, not an object, an unknown key, a trial that is not
+        a whole number (``1.9``, ``true``, ``"1"``), a reason that is not text, is empty, is
+        longer than :data:`MAX_REASON` or holds control characters.
+
+    Examples
+    --------
+    >>> exclusion_request(b'{"trial": 2, "reason": "a cough"}')
+    (2, 'a cough')
+    """
+    try:
+        doc = json.loads(body.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        raise RequestRefused(400, 'body: not JSON; send {"trial": k, "reason": "..."}') from None
+    if not isinstance(doc, dict):
+        raise RequestRefused(400, 'body: not a JSON object; send {"trial": k, "reason": "..."}')
+    unknown = sorted(set(doc) - {"trial", "reason"})
+    if unknown:
+        raise RequestRefused(400, f"body: unknown key {printable_name(unknown[0])!r}")
+    trial, reason = doc.get("trial"), doc.get("reason")
+    if type(trial) is not int:
+        raise RequestRefused(400, f"trial: a whole trial number, got {json.dumps(trial)}")
+    if not isinstance(reason, str) or not reason.strip():
+        raise RequestRefused(400, "reason: a line of text saying why, got " + json.dumps(reason))
+    if len(reason) > MAX_REASON:
+        raise RequestRefused(400, f"reason: at most {MAX_REASON} characters, got {len(reason)}")
+    if not reason.isprintable():
+        raise RequestRefused(400, "reason: one line of printable text (no control characters)")
+    return trial, reason.strip()
+
+
+def _media_type(value: str | None) -> str:
+    return (value or "").split(";")[0].strip().lower()
+
+
+class _Server(ThreadingHTTPServer):
+    """A threading HTTP server with a bound on simultaneous connections and quiet errors."""
+
+    daemon_threads = True
+    request_queue_size = 64  # the listen backlog: a burst of page requests is not dropped
+
+    def __init__(self, address, handler, log):
+        self.log = log
+        if ":" in address[0]:
+            self.address_family = socket.AF_INET6
+        self.slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        super().__init__(address, handler)
+
+    def process_request(self, request, client_address):
+        if not self.slots.acquire(blocking=False):  # too many at once: this one is closed
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self.slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.slots.release()
+
+    def handle_error(self, request, client_address):
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            self.log(f"page: a client ({client_address[0]}) left before its answer")
+            return
+        super().handle_error(request, client_address)
+
+
+def _handler(server: SessionServer, log: Callable[[str], None], host: str, port: int):
     class Handler(BaseHTTPRequestHandler):
+        timeout = CONNECTION_TIMEOUT  # per connection: a silent client is closed
+
         def log_message(self, format, *args):  # noqa: A002 - the base class's name
             pass
 
@@ -153,15 +319,37 @@ def _handler(server: SessionServer, log: Callable[[str], None]):
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
             self.send_header("Cache-Control", "no-store")
+            self.send_header("X-Content-Type-Options", "nosniff")
+            self.send_header("X-Frame-Options", "SAMEORIGIN")
             self.end_headers()
             self.wfile.write(body)
 
         def _json(self, code: int, obj) -> None:
             self._send(code, json.dumps(obj).encode(), "application/json")
 
+        def _check_host(self) -> None:
+            if not host_allowed(self.headers.get("Host"), host, port):
+                raise RequestRefused(421, "this page answers only to its own address (Host)")
+
+        def _body(self) -> bytes:
+            if "Transfer-Encoding" in self.headers:
+                raise RequestRefused(411, "send the body with a Content-Length, not chunked")
+            length = (self.headers.get("Content-Length") or "").strip()
+            if not (length.isascii() and length.isdigit()):
+                raise RequestRefused(411, "Content-Length: a byte count is required")
+            n = int(length)
+            if n > MAX_BODY:
+                self.close_connection = True
+                raise RequestRefused(413, f"body: at most {MAX_BODY} bytes, got {n}")
+            body = self.rfile.read(n)
+            if len(body) != n:
+                raise RequestRefused(400, f"body: {len(body)} of {n} bytes arrived")
+            return body
+
         def do_GET(self):  # noqa: N802 - http.server's name
             path = self.path.split("?")[0]
             try:
+                self._check_host()
                 if path in ("/", "/index.html"):
                     self._send(200, page_html().encode(), "text/html; charset=utf-8")
                 elif path == "/api/version":
@@ -174,25 +362,42 @@ def _handler(server: SessionServer, log: Callable[[str], None]):
                     self._send(200, server.playback().encode(), "text/html; charset=utf-8")
                 else:
                     self._json(404, {"error": f"no page {path}"})
+            except RequestRefused as exc:
+                self.close_connection = True
+                self._json(exc.status, {"error": str(exc)})
             except ExoIlcInputError as exc:
                 self._json(409, {"error": str(exc)})
 
         def do_POST(self):  # noqa: N802 - http.server's name
-            if self.path.split("?")[0] != "/api/exclude":
-                self._json(404, {"error": f"no action {self.path}"})
-                return
             try:
-                n = min(int(self.headers.get("Content-Length") or 0), 65536)
-                body = json.loads(self.rfile.read(n) or b"{}")
-                x = server.exclude(body.get("trial"), body.get("reason"))
-            except (ValueError, AttributeError):
-                self._json(400, {"error": 'send JSON {"trial": k, "reason": "..."}'})
+                self._check_host()
+                if self.path.split("?")[0] != "/api/exclude":
+                    raise RequestRefused(404, f"no action {self.path}")
+                # A page of another site can post a form or a no-cors fetch here, but not
+                # with this content type (it needs a preflight the server never grants),
+                # and its browser names its origin.
+                origin = self.headers.get("Origin")
+                own = "http://" + self.headers.get("Host", "").strip().lower()
+                if origin is not None and origin.strip().lower() != own:
+                    raise RequestRefused(403, "only the session's own page may change it")
+                if self.headers.get("Sec-Fetch-Site", "same-origin") not in (
+                    "same-origin",
+                    "none",
+                ):
+                    raise RequestRefused(403, "only the session's own page may change it")
+                if _media_type(self.headers.get("Content-Type")) != "application/json":
+                    raise RequestRefused(415, "Content-Type: application/json is required")
+                trial, reason = exclusion_request(self._body())
+                x = server.exclude(trial, reason)
+            except RequestRefused as exc:
+                self.close_connection = True
+                self._json(exc.status, {"error": str(exc)})
                 return
             except ExoIlcInputError as exc:
-                self._json(400, {"error": str(exc)})
+                self._json(400, {"error": " ".join(str(exc).split())})
                 return
             if x.get("new"):
-                log(f"trial {x['trial']} excluded from the learning: {x['reason']}")
+                log(f"trial {x['trial']} excluded from the learning: {printable_name(x['reason'])}")
             self._json(200, x)
 
     return Handler
@@ -219,7 +424,9 @@ def serve(
         :func:`~exo_ilc.session.watch.complete_files`: a ``NAME.done`` marker, or unchanged for
         ``settle`` s).
     host : str
-        Address of the page (default loopback; anything else warns: no authentication).
+        Address of the page (default loopback; anything else is logged as a warning: no
+        authentication). Requests whose ``Host`` is neither a loopback name nor this
+        address, with the port, are refused (:func:`host_allowed`).
     port : int
         HTTP port; 0 picks a free one (the log's first line names the address).
     interval : float
@@ -246,28 +453,34 @@ def serve(
 
     check_watch_arguments(interval, settle)
     session = Session.open(root, wait=wait)
-    if not Path(inbox).is_dir():
-        raise ExoIlcInputError(f"--inbox {inbox}: folder not found")
-    if host not in (LOOPBACK, "localhost", "::1"):
-        warnings.warn(
-            f"serving on {host}: the page is reachable from the network, without authentication",
-            stacklevel=2,
-        )
+    check_inbox(session, inbox)
     with server_lock(session.root) as announce:
         server = SessionServer(session)
         try:
-            http = ThreadingHTTPServer((host, int(port)), _handler(server, log))
+            http = _Server((host, int(port)), None, log)
         except OSError as exc:
             raise ExoIlcInputError(
                 f"--port {port}: cannot listen on {host}: {exc.strerror}"
             ) from None
-        http.daemon_threads = True
-        url = f"http://{host}:{http.server_address[1]}/"
+        bound = http.server_address[1]
+        http.RequestHandlerClass = _handler(server, log, host, bound)
+        name = f"[{host}]" if ":" in host else host
+        url = f"http://{name}:{bound}/"
         announce(f"pid {os.getpid()}, {url}")
         thread = threading.Thread(target=http.serve_forever, name="session-page", daemon=True)
         thread.start()
         try:
             log(f"session {session.root}: page {url} (loopback only unless --host)")
+            if host in (LOOPBACK, "localhost", "::1"):
+                log(
+                    f"from another machine: ssh -N -L {bound}:127.0.0.1:{bound} USER@THIS_HOST, "
+                    f"then open http://127.0.0.1:{bound}/"
+                )
+            else:
+                log(
+                    f"warning: serving on {host}: anyone who can reach this address can read "
+                    "the session and exclude trials (no authentication)"
+                )
             state: dict = {"signal": None}
             handled = 0
 

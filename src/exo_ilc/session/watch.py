@@ -6,7 +6,9 @@ A file ``NAME.csv`` in the inbox is taken when it is complete: a marker ``NAME.c
 is already in the session changes nothing, so a restarted watcher does not add anything
 twice). The extension is matched without regard to case (``TRIAL.CSV`` is a trial); files
 whose name starts with ``.`` or ends in ``.tmp``/``.part``/``.done`` are ignored, and any other
-file is named once in the log as not a trial. The loop runs until Ctrl-C or SIGTERM; a signal
+file is named once in the log as not a trial; so is a ``.csv`` entry that is not a regular file
+(a folder, a FIFO, a symbolic link: never followed, so a link to a file elsewhere is not read).
+The loop runs until Ctrl-C or SIGTERM; a signal
 that arrives during an ``add`` lets it finish first.
 
 What happens to a file:
@@ -25,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import math
 import signal
+import stat
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,7 +37,7 @@ from exo_ilc.session.session import Session
 from exo_ilc.session.status import printable_name
 from exo_ilc.session.store import SessionBusy
 
-__all__ = ["watch", "complete_files", "check_watch_arguments"]
+__all__ = ["watch", "complete_files", "check_inbox", "check_watch_arguments"]
 
 _IGNORED_SUFFIXES = (".tmp", ".part", ".done")
 
@@ -96,7 +99,7 @@ def complete_files(inbox: Path, seen: dict, settle: float, now: float) -> list[P
         raise ExoIlcInputError(f"--inbox {inbox}: folder not found") from None
     for p in entries:
         name = p.name
-        if name.startswith(".") or not _is_trial_name(name) or not p.is_file():
+        if name.startswith(".") or not _is_trial_name(name) or _not_regular(p):
             continue
         try:
             st = p.stat()
@@ -112,6 +115,34 @@ def complete_files(inbox: Path, seen: dict, settle: float, now: float) -> list[P
         elif now - old[2] >= settle:
             ready.append((st.st_mtime_ns, p))
     return [p for _, p in sorted(ready, key=lambda x: (x[0], x[1].name))]
+
+
+def check_inbox(session: Session, inbox) -> Path:
+    """The inbox folder, checked: it exists and is not inside the session folder.
+
+    Parameters
+    ----------
+    session : Session
+    inbox : path-like
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ExoIlcInputError
+        No such folder, or one inside the session folder (one line).
+    """
+    inbox = Path(inbox)
+    if not inbox.is_dir():
+        raise ExoIlcInputError(f"--inbox {inbox}: folder not found")
+    if session.store.holds(inbox):
+        raise ExoIlcInputError(
+            f"--inbox {inbox}: inside the session folder {session.root}; the exoskeleton's "
+            "inbox is a folder of its own"
+        )
+    return inbox
 
 
 def watch(
@@ -157,14 +188,7 @@ def watch(
         inside the session folder.
     """
     check_watch_arguments(interval, settle)
-    inbox = Path(inbox)
-    if not inbox.is_dir():
-        raise ExoIlcInputError(f"--inbox {inbox}: folder not found")
-    if session.store.holds(inbox):
-        raise ExoIlcInputError(
-            f"--inbox {inbox}: inside the session folder {session.root}; the exoskeleton's "
-            "inbox is a folder of its own"
-        )
+    inbox = check_inbox(session, inbox)
     seen: dict = {}
     done: dict = {}  # path -> (size, mtime_ns) handled
     said: dict = {}  # path -> the last reason logged for a file left pending or ignored
@@ -194,8 +218,8 @@ def watch(
     try:
         while not stop["now"]:
             now = time.monotonic()
-            for p in _not_trials(inbox):
-                once_per_file(p, f"{printable_name(p.name)}: ignored: a trial is a .csv file")
+            for p, why in _not_trials(inbox):
+                once_per_file(p, f"{printable_name(p.name)}: {why}")
             for p in complete_files(inbox, seen, settle, now):
                 try:
                     st = p.stat()
@@ -242,13 +266,32 @@ def watch(
 
 
 def _not_trials(inbox: Path) -> list[Path]:
-    """Files of ``inbox`` that are neither trials nor ignored on purpose (named in the log)."""
+    """(entry, why) of ``inbox``'s entries neither trials nor ignored on purpose (logged once)."""
     out = []
     with contextlib.suppress(FileNotFoundError):
         for p in sorted(inbox.iterdir(), key=lambda p: p.name):
             name = p.name
-            if name.startswith(".") or _is_trial_name(name) or not p.is_file():
+            if name.startswith("."):
                 continue
-            if not name.lower().endswith(_IGNORED_SUFFIXES):
-                out.append(p)
+            if _is_trial_name(name):
+                why = _not_regular(p)
+                if why:
+                    out.append((p, f"ignored: {why}; a trial is a regular .csv file"))
+            elif p.is_file() and not name.lower().endswith(_IGNORED_SUFFIXES):
+                out.append((p, "ignored: a trial is a .csv file"))
     return out
+
+
+def _not_regular(p: Path) -> str:
+    """Why ``p`` is not a trial the inbox takes ("" when it is a regular file, no link)."""
+    try:
+        st = p.lstat()
+    except FileNotFoundError:
+        return "gone"
+    if stat.S_ISLNK(st.st_mode):
+        return "a symbolic link"
+    if stat.S_ISDIR(st.st_mode):
+        return "a folder"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    return ""

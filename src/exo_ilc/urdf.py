@@ -488,9 +488,27 @@ def _check_serial(root, where: str) -> None:
     for joint in root.findall("joint"):
         below.setdefault(joint.find("parent").get("link"), []).append(joint)
 
+    moving: dict[str, bool] = {}  # link -> a movable joint below it (no recursion: long chains)
+    for top in below:
+        stack, entered = [(top, False)], set()
+        while stack:
+            link, ready = stack.pop()
+            if link in moving:
+                continue
+            kids = below.get(link, [])
+            if ready:
+                moving[link] = any(
+                    j.get("type") != "fixed" or moving.get(j.find("child").get("link"), False)
+                    for j in kids
+                )
+            elif link not in entered:
+                entered.add(link)
+                stack.append((link, True))
+                stack.extend((j.find("child").get("link"), False) for j in kids)
+
     def moves(joint) -> bool:
         child = joint.find("child").get("link")
-        return joint.get("type") != "fixed" or any(moves(j) for j in below.get(child, []))
+        return joint.get("type") != "fixed" or moving.get(child, False)
 
     for link, joints in below.items():
         leading = [j.get("name") for j in joints if moves(j)]
@@ -500,6 +518,55 @@ def _check_serial(root, where: str) -> None:
                 f"{leading[1]!r} both lead to movable joints; exo-ilc needs a serial chain "
                 "(choose a tip link to keep one branch)"
             )
+
+
+def _check_limits(root, where: str) -> None:
+    """Refuse a movable joint whose ``<limit>`` is inverted or not positive, naming it."""
+    for joint in root.findall("joint"):
+        limit = joint.find("limit")
+        if joint.get("type") in (None, "fixed") or limit is None:
+            continue
+        name = f"{where}: joint {joint.get('name')!r}: <limit>"
+        for key in ("effort", "velocity"):
+            if limit.get(key) is not None and not float(limit.get(key)) > 0:
+                raise ExoIlcInputError(f"{name} {key} must be > 0, got {limit.get(key)}")
+        lo, hi = limit.get("lower"), limit.get("upper")
+        if joint.get("type") != "continuous" and lo is not None and hi is not None:
+            if not float(lo) < float(hi):
+                raise ExoIlcInputError(f"{name} lower {lo} must be below upper {hi}")
+
+
+def _check_inertia_moves(model, where: str) -> None:
+    """Refuse a joint that moves no mass (a singular mass matrix), naming it."""
+    import pinocchio as pin
+
+    if model.nv == 0:
+        return
+    data = model.createData()
+    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -1.0)
+    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, 1.0)
+    rng = np.random.default_rng(0)
+    for q in (pin.neutral(model), *(rng.uniform(np.minimum(lo, hi), np.maximum(lo, hi))
+                                    for _ in range(2))):  # fmt: skip
+        if model.nq != model.nv:  # continuous joints: no limits to sample in
+            q = pin.neutral(model)
+        diag = np.diag(pin.crba(model, data, q))
+        scale = max(float(np.max(np.abs(diag))), 1e-300)
+        weak = np.flatnonzero(~(diag > 1e-12 * scale))
+        if weak.size:
+            raise ExoIlcInputError(
+                f"{where}: joint {_velocity_joint(model, int(weak[0]))!r} moves no mass: "
+                "the links after it have no mass or inertia about its axis (give the last "
+                "links an <inertial>); its acceleration would be undefined"
+            )
+
+
+def _velocity_joint(model, v: int) -> str:
+    """The name of the joint that velocity index ``v`` belongs to."""
+    for j in range(1, model.njoints):
+        if model.idx_vs[j] <= v < model.idx_vs[j] + model.nvs[j]:
+            return str(model.names[j])
+    return str(v)
 
 
 def _resolve_geometry(root, path: Path) -> list[str]:
@@ -547,8 +614,11 @@ def build_models(
     Raises
     ------
     ExoIlcInputError
-        Whatever :func:`load_urdf` refuses, an unknown ``tip``, or a URDF Pinocchio cannot
-        build a model from (one line; urdfdom's own output is kept off the terminal).
+        Whatever :func:`load_urdf` refuses, an unknown ``tip``, a movable joint whose
+        ``<limit>`` is inverted or whose effort or velocity is not positive, a joint that moves
+        no mass (the links after it massless: a singular mass matrix), or a URDF Pinocchio
+        cannot build a model from (one line naming the file and joint; urdfdom's own output
+        is kept off the terminal).
     UnsupportedChainError
         A tree with two branches that lead to movable joints (name a ``tip``). Continuous and
         floating joints are Pinocchio's to build; the caller refuses them by their nq.
@@ -560,6 +630,7 @@ def build_models(
     root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
     welded = _weld_off_chain(root.getroot(), tip, str(path)) if tip is not None else []
     _check_serial(root.getroot(), str(path))
+    _check_limits(root.getroot(), str(path))
     missing = _resolve_geometry(root.getroot(), path) if geometry else []
     xml = etree.tostring(root, encoding="unicode")
     with captured_stderr_fd() as stderr:  # urdfdom prints to fd 2: keep it off the screen
@@ -574,6 +645,7 @@ def build_models(
         raise ExoIlcInputError(
             f"{path}: Pinocchio cannot load it: {failed}" + (f" ({said})" if said else "")
         ) from failed
+    _check_inertia_moves(model, str(path))
     shapes = [pin.GeometryModel(), pin.GeometryModel()]
     for i, kind in enumerate((pin.GeometryType.COLLISION, pin.GeometryType.VISUAL)):
         with captured_stderr_fd():

@@ -99,6 +99,9 @@ def session_scenario(config=None, urdf=None):
 def copy_urdf(src: Path, folder: Path) -> Path:
     """Copy a URDF and the relative mesh files it names into ``folder`` (atomic writes).
 
+    A mesh named above the URDF's folder (``../meshes/link.obj``, a ROS package's layout) is
+    copied without the leading ``..`` (``meshes/link.obj``) and the copy names it so.
+
     Parameters
     ----------
     src : Path
@@ -118,16 +121,32 @@ def copy_urdf(src: Path, folder: Path) -> Path:
         root = etree.fromstring(raw)
     except etree.XMLSyntaxError as exc:
         raise ExoIlcInputError(f"{src}: not valid XML: {exc}") from None
+    copied: dict[Path, Path] = {}  # where in the copy -> the file it came from
+    moved = False
     for mesh in root.iter("mesh"):
         name = mesh.get("filename", "")
         if not name or "://" in name or os.path.isabs(name):
             continue
         rel = Path(os.path.normpath(name))
-        if rel.parts and rel.parts[0] == "..":
-            raise ExoIlcInputError(f"{src}: mesh {name!r} lies outside the URDF's folder")
         mesh_src = src.parent / rel
-        if mesh_src.is_file():
-            atomic_write_bytes(folder / rel, mesh_src.read_bytes())
+        if rel.parts and rel.parts[0] == "..":
+            # A ROS package's layout (urdf/arm.urdf naming ../meshes/link.obj): the mesh is
+            # copied beside the URDF's copy, under the path without the leading "..".
+            rel = Path(*[p for p in rel.parts if p != ".."])
+            if not rel.parts:
+                raise ExoIlcInputError(f"{src}: mesh {name!r} names no file")
+            mesh.set("filename", rel.as_posix())
+            moved = True
+        if not mesh_src.is_file():
+            continue
+        if copied.setdefault(rel, mesh_src.resolve()) != mesh_src.resolve():
+            raise ExoIlcInputError(
+                f"{src}: meshes {str(copied[rel])!r} and {str(mesh_src)!r} would both be "
+                f"copied to {rel.as_posix()!r} in the session; rename one"
+            )
+        atomic_write_bytes(folder / rel, mesh_src.read_bytes())
+    if moved:
+        raw = etree.tostring(root, xml_declaration=True, encoding="utf-8")
     return atomic_write_bytes(folder / "arm.urdf", raw)
 
 

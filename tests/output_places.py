@@ -16,6 +16,7 @@ import pytest
 
 from exo_ilc.jobs import paper_job
 from tests.test_cli_common import run_cli
+from tests.tools import need
 
 #: A short scenario: two iterations of one second.
 SHORT = "[run]\niterations = 2\nduration = 1.0\n"
@@ -56,8 +57,7 @@ def mount_tmpfs(path: Path, options: str) -> bool:
 def full_disk(tmp_path):
     """A 64 KiB tmpfs (ENOSPC after that), with an earlier file in it."""
     mnt = tmp_path / "full"
-    if not mount_tmpfs(mnt, "size=64k"):
-        pytest.skip("needs root and tmpfs mounts for a real full disk")
+    need("tmpfs mounts", mount_tmpfs(mnt, "size=64k"), "root, and mount allowed: a real full disk")
     (mnt / "arm.html").write_text("earlier")
     yield mnt
     subprocess.run(["umount", str(mnt)], check=True)
@@ -74,8 +74,8 @@ def read_only(tmp_path):
         yield ro
         ro.chmod(0o755)
         return
-    if not mount_tmpfs(ro, "size=64k"):
-        pytest.skip("root ignores permissions: needs tmpfs mounts for a read-only folder")
+    # root ignores permissions: only a read-only mount refuses it
+    need("tmpfs mounts", mount_tmpfs(ro, "size=64k"), "mount allowed: a read-only folder for root")
     (ro / "arm.html").write_text("earlier")
     subprocess.run(["mount", "-o", "remount,ro", str(ro)], check=True)
     yield ro

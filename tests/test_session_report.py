@@ -13,7 +13,8 @@ from exo_ilc.session.session import Session
 from exo_ilc.viz.scene import PlaybackData, build_playback
 from tests.test_session import make_session
 from tests.test_session_serve import exoskeleton, plant_trial
-from tests.test_viz import CHROMIUM, _arm_pixels, _chromium, _screenshot
+from tests.test_viz import _arm_pixels, _chromium, _screenshot
+from tests.tools import CHROMIUM, need
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +52,7 @@ def test_the_report_is_one_self_contained_page(session, tmp_path):
     text = path.read_text()
     assert not re.search(r"""(src|href)=["']?https?:""", text)  # nothing fetched at run time
     assert "<coughed>" not in text  # inlined data cannot close or open a tag
-    if CHROMIUM is None:
-        pytest.skip("no chromium: `apt-get install chromium`")
+    need("chromium", CHROMIUM, "apt-get install chromium")
     dom = _chromium(path, 5000, "--dump-dom").stdout
     assert dom.count("<tr class=") == 2, dom[:2000]
     assert "excluded: the patient &lt;coughed&gt; &amp; moved" in dom
@@ -60,8 +60,8 @@ def test_the_report_is_one_self_contained_page(session, tmp_path):
     assert "<button" not in dom  # a record, not a control
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium: `apt-get install chromium`")
 def test_the_session_playback_draws_the_arm(session, tmp_path):
+    need("chromium", CHROMIUM, "apt-get install chromium")
     data = PlaybackData.from_path(session.root)
     assert sorted(data.q) == [1, 2] and data.plant == "recorded"
     html = tmp_path / "play.html"

@@ -22,10 +22,9 @@ from PIL import Image
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.jobs import PLAYBACK, paper_job
 from exo_ilc.viz.scene import PlaybackData, build_playback
+from tests.tools import CHROMIUM, NODE, need
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-NODE = shutil.which("node") or shutil.which("nodejs")
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +82,8 @@ def _cue_text(playback, animator: dict) -> str:
     return re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", out.stdout))
 
 
-@pytest.mark.skipif(NODE is None, reason="needs node to run the page's cue script")
 def test_cue_names_the_pose_shown_while_playing_and_after_the_end(run_dir):
+    need("node", NODE, "apt-get install nodejs: it runs the page's cue script")
     pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=2.0, fps=20)
     # When the animation ends, meshcat pauses, resets its actions to time 0 and leaves the
     # arm at the last frame; its animator keeps the last frame's time.
@@ -139,12 +138,8 @@ def _arm_pixels(img: np.ndarray) -> np.ndarray:
     return (r > 150) & (g > 50) & (g < 170) & (b < 100) & (r - b > 100)
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None and os.environ.get("CI") != "true",
-    reason="no chromium: install it with `apt-get install chromium` to run the browser test",
-)
 def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
-    assert CHROMIUM is not None, "CI must have chromium (.ci/run installs it)"
+    need("chromium", CHROMIUM, "apt-get install chromium")
     html = run_dir / PLAYBACK
     early = _screenshot(html, tmp_path / "early.png", 1500)
     late = _screenshot(html, tmp_path / "late.png", 4500)
@@ -156,12 +151,8 @@ def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
     assert moved > 200, f"only {moved} arm pixels changed: the animation does not move"
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None and os.environ.get("CI") != "true",
-    reason="no chromium: install it with `apt-get install chromium` to run the browser test",
-)
 def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_path):
-    assert CHROMIUM is not None, "CI must have chromium (.ci/run installs it)"
+    need("chromium", CHROMIUM, "apt-get install chromium")
     pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=10.0, fps=10)
     html = pb.write_html(tmp_path / "fast.html")
     # 1 s of animation; the scene arrives asynchronously (virtual time passes meanwhile), so

@@ -38,7 +38,19 @@
   // chart(parent, {title, xlabel, ylabel, logy, series: [{x, y, color, width, dash, name,
   //   marker}], hlines: [{y, color, dash, name}]})
   function chart(parent, spec) {
-    var W = 460, H = 260, L = 58, R = 10, T = 22, B = 38;
+    // The legend sits in rows above the plot box and the labels of the horizontal lines in
+    // the right margin, so that neither covers a curve or a point.
+    var W = 460, L = 58, R = 70, B = 38;
+    // legend entries flow left to right (width estimated from the text), wrapping in rows
+    var slots = [], lx = L, row = 0;
+    spec.series.forEach(function (s) {
+      if (!s.name) { return; }
+      var w = 17 + 6.5 * String(s.name).length + 12;
+      if (lx > L && lx + w > W - 4) { lx = L; row++; }
+      slots.push([lx, 30 + row * 13]);
+      lx += w;
+    });
+    var T = 24 + (slots.length ? row + 1 : 0) * 13, H = 222 + T + B;
     var box = document.createElement("div");
     box.className = "chart";
     parent.appendChild(box);
@@ -58,8 +70,8 @@
     var pad = 0.05 * (y1 - y0); y0 -= pad; y1 += pad;
     function px(v) { return L + (v - x0) / (x1 - x0) * (W - L - R); }
     function py(v) { return T + (y1 - v) / (y1 - y0) * (H - T - B); }
-    el("rect", {x: L, y: T, width: W - L - R, height: H - T - B, fill: "none", stroke: "#999"},
-       svg);
+    el("rect", {x: L, y: T, width: W - L - R, height: H - T - B, fill: "none", stroke: "#999",
+                "class": "plot"}, svg);
     ticks(x0, x1, 6).filter(function (v) {
       return !spec.integerX || v === Math.round(v); }).forEach(function (v) {
       el("line", {x1: px(v), x2: px(v), y1: T, y2: H - B, stroke: "#eee"}, svg);
@@ -71,17 +83,23 @@
       el("line", {x1: L, x2: W - R, y1: py(v), y2: py(v), stroke: "#eee"}, svg);
       text(svg, L - 4, py(v) + 4, spec.logy ? "1e" + v : fmt(v), "end");
     });
-    text(svg, L, 14, spec.title, "start", 12).setAttribute("font-weight", "bold");
+    text(svg, 4, 14, spec.title, "start", 12).setAttribute("font-weight", "bold");
     text(svg, (L + W - R) / 2, H - 6, spec.xlabel || "", "middle");
     var yl = text(svg, 12, (T + H - B) / 2, spec.ylabel || "", "middle");
     yl.setAttribute("transform", "rotate(-90 12 " + (T + H - B) / 2 + ")");
-    (spec.hlines || []).forEach(function (h) {
+    var shown = (spec.hlines || []).filter(function (h) {
       var w = f(h.y);
-      if (w === null || w < y0 || w > y1) { return; }
+      return w !== null && w >= y0 && w <= y1;
+    }).sort(function (a, b) { return f(b.y) - f(a.y); });
+    var lastY = -Infinity;
+    shown.forEach(function (h) {
+      var w = f(h.y), y = Math.max(py(w) + 4, lastY + 12);
+      lastY = y;
       el("line", {x1: L, x2: W - R, y1: py(w), y2: py(w), stroke: h.color || "#000",
                   "stroke-dasharray": h.dash || "5,3"}, svg);
-      text(svg, W - R - 2, py(w) - 3, h.name || "", "end", 10).setAttribute("fill",
-                                                                                h.color || "#000");
+      var label = text(svg, W - R + 4, y, h.name || "", "start", 10);
+      label.setAttribute("fill", h.color || "#000");
+      label.setAttribute("class", "hlabel");
     });
     var legend = 0;
     spec.series.forEach(function (s) {
@@ -101,10 +119,10 @@
                     "stroke-dasharray": s.dash || ""}, svg);
       }
       if (s.name) {
-        var lx = L + 6 + (legend % 3) * 130, ly = T + 12 + Math.floor(legend / 3) * 12;
+        var lx = slots[legend][0], ly = slots[legend][1];
         el("line", {x1: lx, x2: lx + 14, y1: ly - 3, y2: ly - 3, stroke: s.color,
                     "stroke-width": 2, "stroke-dasharray": s.dash || ""}, svg);
-        text(svg, lx + 17, ly, s.name, "start", 10);
+        text(svg, lx + 17, ly, s.name, "start", 10).setAttribute("class", "legend");
         legend++;
       }
     });
@@ -112,22 +130,50 @@
 
   function clear(id) { var e = document.getElementById(id); e.innerHTML = ""; return e; }
 
+  var DEG = 180 / Math.PI;
+  function deg(v) { return v === null || v === undefined ? null : v * DEG; }
+  function pct(v, limit) {
+    return v === null || v === undefined || !limit ? null : 100 * Math.abs(v) / limit;
+  }
+
+  function header(data) {
+    var row = document.querySelector("#trials thead tr");
+    row.innerHTML = "";
+    var names = ["trial", "file"];
+    data.joints.forEach(function (q) { names.push("max |e| " + q + " (deg)"); });
+    names.push("peak torque (% of limit)", "robot share (%)", "result", "");
+    names.forEach(function (n, i) {
+      var th = document.createElement("th");
+      th.textContent = n;
+      if (i === 1 || i >= names.length - 2) { th.className = "l"; }
+      row.appendChild(th);
+    });
+  }
+
   function draw(data) {
     var trials = data.trials, nj = data.joints.length, last = trials[trials.length - 1];
     document.getElementById("title").textContent = "Session " + data.name + " - law " + data.law;
     var best = data.best_trial ? "best trial " + data.best_trial + "; " : "";
     document.getElementById("summary").textContent = trials.length + " trial(s); " + best +
-      "tolerance " + fmt(data.tolerance) + " rad, assist band " + fmt(data.band) + " rad";
+      "tolerance " + fmt(deg(data.tolerance)) + " deg, assist band " + fmt(deg(data.band)) +
+      " deg (largest error over the trial, any joint)";
     document.getElementById("updated").textContent = "updated " + new Date().toLocaleTimeString();
     // the table
+    header(data);
     var body = document.querySelector("#trials tbody");
     body.innerHTML = "";
     trials.forEach(function (tr) {
       var row = document.createElement("tr");
       row.className = tr.verdict;
       var result = tr.verdict + (tr.reason ? ": " + tr.reason : "");
-      var cells = [tr.trial, tr.file].concat(tr.max_abs_error.map(fmt))
-        .concat([tr.robot_share === null ? "-" : fmt(tr.robot_share), result]);
+      var peak = (tr.peak_torque || []).map(function (v, j) {
+        return pct(v, data.effort_limit[j]); });
+      var worst = peak.length ? Math.max.apply(null, peak.map(function (v) {
+        return v === null ? -Infinity : v; })) : null;
+      var cells = [tr.trial, tr.file].concat(tr.max_abs_error.map(function (v) {
+        return fmt(deg(v)); }))
+        .concat([worst === null || !isFinite(worst) ? "-" : fmt(worst),
+                 tr.robot_share === null ? "-" : fmt(100 * tr.robot_share), result]);
       cells.forEach(function (c, i) {
         var td = document.createElement("td");
         td.textContent = c;
@@ -164,26 +210,26 @@
     var errors = clear("errors"), ks = trials.map(function (x) { return x.trial; });
     var eseries = [];
     for (j = 0; j < nj; j++) {
-      eseries.push({x: ks, y: trials.map(function (x) { return x.max_abs_error[j]; }),
+      eseries.push({x: ks, y: trials.map(function (x) { return deg(x.max_abs_error[j]); }),
                     color: COLORS[j], name: JOINT_NAMES[j] || data.joints[j], marker: true,
                     line: true, markerFill: trials.map(function (x) {
                       return x.verdict === "accepted" ? COLORS[j] : "#fff"; })});
     }
     chart(errors, {title: "max |e| per trial (open circles: rejected or excluded)",
-                   xlabel: "trial", integerX: true, ylabel: "max |e| (rad)", logy: true, series: eseries,
-                   hlines: [{y: data.tolerance, name: "tolerance " + fmt(data.tolerance)},
-                            {y: data.band, color: "#2ca02c", name: "assist band " +
-                             fmt(data.band)}]});
+                   xlabel: "trial", integerX: true, ylabel: "max |e| (deg)", logy: true,
+                   series: eseries,
+                   hlines: [{y: deg(data.tolerance), name: "tolerance"},
+                            {y: deg(data.band), color: "#2ca02c", name: "assist band"}]});
     var shares = trials.filter(function (x) { return x.robot_share !== null; });
     if (shares.length) {
-      chart(errors, {title: "robot and patient shares (measured torques)", xlabel: "trial",
+      chart(errors, {title: "who did the work: robot and patient (% of it)", xlabel: "trial",
                      integerX: true,
-                     ylabel: "share", series: [
+                     ylabel: "% of the work", series: [
                        {x: shares.map(function (x) { return x.trial; }), y: shares.map(
-                         function (x) { return x.robot_share; }), color: "#d62728",
+                         function (x) { return 100 * x.robot_share; }), color: "#d62728",
                         name: "robot", marker: true, line: true},
                        {x: shares.map(function (x) { return x.trial; }), y: shares.map(
-                         function (x) { return 1 - x.robot_share; }), color: "#1f77b4",
+                         function (x) { return 100 * (1 - x.robot_share); }), color: "#1f77b4",
                         name: "patient", marker: true, line: true}]});
     }
     // torques against limits
@@ -198,20 +244,26 @@
       chart(torques, {title: "torque " + (JOINT_NAMES[j] || data.joints[j]), xlabel: "t (s)",
                       ylabel: "N m", series: ts, hlines: [
                         {y: lim, color: "#d62728", name: "limit " + fmt(lim)},
-                        {y: -lim, color: "#d62728", name: "-limit"}]});
+                        {y: -lim, color: "#d62728", name: "-" + fmt(lim)}]});
     }
     // next feedforward
     document.getElementById("next").textContent = "next trial runs " + data.next.file + ": " +
       data.next.source;
-    var ff = clear("feedforward"), us = [], taus = [], hl = [];
+    var ff = clear("feedforward"), taus = [], shares = [];
     for (j = 0; j < nj; j++) {
-      us.push({x: t, y: data.next.u_ff[j], color: COLORS[j], name: "u_ff" + (j + 1)});
-      taus.push({x: t, y: data.next.tau_ff[j], color: COLORS[j], name: "tau_ff" + (j + 1)});
+      var lj = data.effort_limit[j];
+      taus.push({x: t, y: data.next.tau_ff[j], color: COLORS[j % COLORS.length],
+                 name: data.joints[j]});
+      shares.push({x: t, y: data.next.tau_ff[j].map(function (v) {
+        return v === null ? null : 100 * v / lj; }), color: COLORS[j % COLORS.length],
+        name: data.joints[j]});
     }
-    chart(ff, {title: "u_ff (rad/s^2)", xlabel: "t (s)", ylabel: "rad/s^2", series: us});
-    chart(ff, {title: "tau_ff along the reference (N m); limits dashed", xlabel: "t (s)",
-               ylabel: "N m", series: taus, hlines: data.effort_limit.map(function (l, i) {
-                 return {y: l, color: COLORS[i], name: "limit " + (i + 1)}; })});
+    chart(ff, {title: "feedforward torque along the reference (% of each joint's limit)",
+               xlabel: "t (s)", ylabel: "% of limit", series: shares,
+               hlines: [{y: 100, color: "#d62728", name: "limit"},
+                        {y: -100, color: "#d62728", name: "-limit"}]});
+    chart(ff, {title: "feedforward torque along the reference (N m)", xlabel: "t (s)",
+               ylabel: "N m", series: taus});
     window.EXO_VERSION = data.version;
   }
 

@@ -121,8 +121,18 @@ def add_parser(sub) -> None:
         default=None,
         help="e.g. 1,10,100 (default: all kept); of a session, trial numbers",
     )
-    p.add_argument("--plant", choices=("nonlinear", "linearized"), default=None)
-    p.add_argument("--speed", type=common.POSITIVE, default=1.0, help="1 = real time")
+    p.add_argument(
+        "--plant",
+        choices=("nonlinear", "linearized", "musculoskeletal"),
+        default=None,
+        help="which plant's trials of a run (default: the first of these it has)",
+    )
+    p.add_argument(
+        "--speed",
+        type=common.number(0.05, 20.0),
+        default=1.0,
+        help="playback speed, 0.05 to 20 (1 = real time)",
+    )
     p.add_argument("--fps", type=common.integer(1, 240), default=30, help="1 to 240 (30)")
     p.add_argument("--html", default=None, help="write a self-contained HTML file")
     p.add_argument("--serve", action="store_true", help="start a live viewer (127.0.0.1)")

@@ -192,7 +192,10 @@ def vector(length=None, lo=-math.inf, hi=math.inf, allow_nan=False, integer=Fals
         if length is not None and len(value) != length:
             raise ExoIlcInputError(f"{where(path)}: expected {length} entries, got {len(value)}")
         if len(value) < minlen:
-            raise ExoIlcInputError(f"{where(path)}: expected at least {minlen} entries")
+            raise ExoIlcInputError(
+                f"{where(path)}: expected at least {minlen} "
+                f"{'entry' if minlen == 1 else 'entries'}, got {len(value)}"
+            )
         out = []
         for i, v in enumerate(value):
             if allow_nan and isinstance(v, float) and math.isnan(v):

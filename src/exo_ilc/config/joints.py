@@ -81,7 +81,10 @@ def _numbers_check(lo, hi, open_lo, minlen: int, what: str):
                 f"{what} name, got {value!r}"
             )
         if len(value) < minlen:
-            raise ExoIlcInputError(f"{where(path)}: expected at least {minlen} entries")
+            raise ExoIlcInputError(
+                f"{where(path)}: an empty list; give one number per {what} (a list, a table "
+                f"keyed by {what} name, or one number for every {what})"
+            )
         return [item(v, (*path[:-1], f"{path[-1]}[{i}]")) for i, v in enumerate(value)]
 
     return check

@@ -126,6 +126,12 @@ def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Sc
         raise ExoIlcInputError(f"{source}: {exc}") from None
     config = merge(defaults, user)
     _check_used(user, config, source)
+    if "musculoskeletal" in config["run"]["plants"] and len(names) != 3:
+        raise ExoIlcInputError(
+            f"{source}: run.plants: 'musculoskeletal' is MyoSuite's arm, whose joints are the "
+            f"paper's 3; this scenario's arm has {len(names)} (remove the plant, or use the "
+            "3-joint arm)"
+        )
     return Scenario(config, source, base_dir)
 
 

@@ -37,17 +37,35 @@ def _plants(value, path):
     return value
 
 
+def _muscle_group(name: str, path) -> str:
+    """A muscle group's (or muscle's) name of MyoSuite's arm, checked."""
+    from exo_ilc.sim.myo.model import MUSCLE_GROUPS
+
+    known = set(MUSCLE_GROUPS) | {m for g in MUSCLE_GROUPS.values() for m in g}
+    if name not in known:
+        raise ExoIlcInputError(
+            f"{where(path)}: unknown muscle group {name!r} (groups: "
+            f"{', '.join(MUSCLE_GROUPS)}, or a muscle's name)"
+        )
+    return name
+
+
 def _activations(value, path):
-    """A table of muscle group (or muscle) -> constant activation in [0, 1]."""
+    """A table of muscle group (or muscle, or ``all``) -> constant activation in [0, 1]."""
     if not isinstance(value, dict):
         raise ExoIlcInputError(f"{where(path)}: expected a table of group = activation")
     item = number(0.0, 1.0)
+    for k in value:
+        if k != "all":
+            _muscle_group(str(k), (*path, str(k)))
     return {str(k): item(v, (*path, str(k))) for k, v in value.items()}
 
 
 def _groups(value, path):
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise ExoIlcInputError(f"{where(path)}: expected a list of muscle group names")
+    for v in value:
+        _muscle_group(v, path)
     return value
 
 

@@ -29,7 +29,7 @@ __all__ = [
 #: File (in a run folder) with the joint trajectories of the kept iterations.
 TRAJECTORIES = "trajectories.npz"
 #: The plants a trajectories file may hold, in the order playback prefers them.
-TRAJECTORY_PLANTS = ("nonlinear", "linearized")
+TRAJECTORY_PLANTS = ("nonlinear", "linearized", "musculoskeletal")
 
 
 @dataclass(frozen=True)

@@ -173,8 +173,8 @@ class PlaybackData:
         Parameters
         ----------
         run_dir : path-like
-        plant : {"nonlinear", "linearized"}, optional
-            Default: nonlinear if the run has it.
+        plant : {"nonlinear", "linearized", "musculoskeletal"}, optional
+            Default: the first the run has, in that order.
         iterations : iterable of int, optional
             Default: every kept iteration.
         """
@@ -211,7 +211,7 @@ class PlaybackData:
         Parameters
         ----------
         path : path-like
-        plant : {"nonlinear", "linearized"}, optional
+        plant : {"nonlinear", "linearized", "musculoskeletal"}, optional
         iterations : iterable of int, optional
         """
         if (Path(path) / "session.json").is_file():

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import functools
 import sys
-import warnings
 
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
@@ -52,7 +51,8 @@ def serve(window: RecordingWindow, host: str = LOOPBACK, port: int | None = None
     window : RecordingWindow
         The scene (e.g. ``build_playback(...).window``).
     host : str
-        Address to bind; anything but loopback is reachable from the network and warns.
+        Address to bind; anything but loopback is reachable from the network (one warning
+        line on ``out``).
     port : int, optional
     out : file, optional
         Where to print the URL and the SSH-tunnel hint (default stdout).
@@ -61,9 +61,11 @@ def serve(window: RecordingWindow, host: str = LOOPBACK, port: int | None = None
 
     out = out or sys.stdout
     if host not in (LOOPBACK, "localhost", "::1"):
-        warnings.warn(
-            f"serving on {host}: the viewer is reachable from the network, without authentication",
-            stacklevel=2,
+        print(
+            f"warning: serving on {host}: the viewer is reachable from the network, without "
+            "authentication",
+            file=out,
+            flush=True,
         )
     bridge = LoopbackBridge(host=host, port=port)
     bridge.tree = window.tree

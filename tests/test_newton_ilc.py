@@ -19,20 +19,24 @@ SHORT = {"run": {"duration": 1.0, "dt": 0.002}}
 #: With measurement noise the samples matter: the noisy case keeps the paper's 1 ms.
 SHORT_NOISY = {"run": {"duration": 1.0, "dt": 0.001}}
 TOL = 1e-3
+#: What Newton's steps reach by trial 3 on a rigid arm without noise, with a margin: 0.8-1.0e-5
+#: rad measured (mass, length, combined; 7.5e-6 with the adaptive computed torque). A final
+#: step damped by 30 % passes TOL but not this.
+RIGID = 5e-5
 
 
 @pytest.mark.parametrize(
     "scenario, trial, bound",
     [
-        ("mass_mismatch", 3, TOL),
-        ("length_mismatch", 3, TOL),
-        ("combined_mismatch", 3, TOL),
-        ("mismatch_noise", 5, TOL),
+        ("mass_mismatch", 3, RIGID),
+        ("length_mismatch", 3, RIGID),
+        ("combined_mismatch", 3, RIGID),
+        ("mismatch_noise", 5, TOL),  # 3.8e-4 measured: the noise sets the floor
     ],
 )
 def test_newton_ilc_reaches_the_tolerance(scenario, trial, bound):
-    """Every joint within 1e-3 rad by trial 3 (5 with measurement noise), from trial-1
-    errors of 0.1-0.5 rad; norm-optimal ILC on the nominal model is far from it."""
+    """Every joint within 5e-5 rad by trial 3 (1e-3 by trial 5 with measurement noise), from
+    trial-1 errors of 0.1-0.5 rad; norm-optimal ILC on the nominal model is far from it."""
     short = SHORT_NOISY if scenario == "mismatch_noise" else SHORT
     case = run_patient_case(scenario, "newton_ilc", trial, seed=0, override=short)
     err = case.run.records["max_abs_error"]
@@ -51,7 +55,7 @@ def test_norm_optimal_on_the_nominal_model_is_far_from_it():
 def test_adaptive_computed_torque_hands_the_identified_arm_to_the_plant():
     case = run_patient_case("mass_mismatch", "newton_ilc_adaptive_ct", 3, seed=0, override=SHORT)
     err = case.run.records["max_abs_error"]
-    assert err[2].max() < TOL, err
+    assert err[2].max() < RIGID, err
     # The plant's controller model is now the identified arm (not the nominal one): its
     # inverse dynamics along the reference are the patient's (masses +20 %), not nominal's.
     import pinocchio as pin
@@ -100,8 +104,14 @@ def test_model_based_laws_take_the_learned_model_through_one_interface(tmp_path)
         assert np.all(np.isfinite(step[label]))
     np.testing.assert_allclose(step["norm"], step["newton"], rtol=1e-9, atol=1e-12)
     # each moves the feedforward so as to reduce the error on the model
-    for label in ("gradient", "inverse"):
-        assert np.abs(step[label]).max() > 0
+    model = provider()(data)
+    before = float(np.sqrt(np.mean(model.error**2)))
+    after = {}
+    for label in ("newton", "gradient", "inverse"):
+        assert np.abs(step[label] - data.u_ff).max() > 0
+        after[label] = float(np.sqrt(np.mean(model.predict(step[label]).error ** 2)))
+    assert all(v < before for v in after.values()), (before, after)
+    assert after["newton"] < 2e-3 * before, (before, after)  # 3.7e-4 of it measured
 
 
 def test_a_trial_without_torques_is_refused(tmp_path):

@@ -241,3 +241,25 @@ def test_a_correction_that_runs_away_falls_back_to_the_scaled_step(clipped_trial
     base = tmap.torque(a)
     fixable = np.abs(base) <= 0.5 * lim
     assert np.all(np.abs(tau)[fixable] <= np.broadcast_to(0.5 * lim, tau.shape)[fixable] + 1e-9)
+
+
+def test_a_step_whose_predicted_torque_is_not_finite_is_checked_not_crashed(clipped_trial):
+    """A NaN in the predicted torque counts as over the limits (the check's non-finite
+    branch): the step is checked from that sample on and comes back finite and feasible,
+    where dropping the branch leaves no sample to start from (an IndexError)."""
+    arm, ref, lim, data = clipped_trial
+    lim = 3.0 * lim  # room: the trial's own torque is well inside
+    tmap = ComputedTorqueMap(arm, lim)(data)
+    law = ConstrainedNormOptimal(FB, ref.dt, ref.t.size, None)
+    qp, N, n = law.qp, ref.t.size, 3
+    a = data.u
+    du = np.zeros((N, n))
+    tau, x = qp.predicted_torque(du, a, tmap)
+    tau = tau.copy()
+    assert np.all(np.abs(tau) <= 0.9 * lim)  # a sample well within the limits, made non-finite
+    tau[N // 2, 1] = np.nan
+    out, info = qp.enforce_limits(du, a, tmap, predicted=(tau, x))
+    assert np.all(np.isfinite(out))
+    assert info["limit_excess"][1] == np.inf and info["limit_excess"][0] == 0.0
+    real = qp.predicted_torque(out, a, tmap)[0]
+    assert np.all(np.abs(real[N // 2 :]) <= lim * (1 + 1e-9))

@@ -41,6 +41,9 @@ def session_dir(tmp_path_factory):
         ["play", "{S}", "--html", "{S}/session.json"],
         ["play", "{S}", "--html", "{S}/trials/page.html"],
         ["urdf", "--out", "{S}/arm/arm.urdf"],
+        ["cohort", "--patients", "1", "--workers", "1", "--out", "{S}/cohort"],
+        ["session", "new", "{S}/inner", "--reference", "{S}/reference.csv"],
+        ["paper", "--out", "{S}/run"],
     ],
     ids=lambda a: " ".join(a[:2]) + " " + a[-1].split("}")[-1],
 )
@@ -54,6 +57,7 @@ def test_an_output_inside_a_session_folder_is_refused_and_nothing_changes(
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "inside the session folder" in err[0], err
+    assert not any(p.name in ("cohort", "inner", "run") for p in session_dir.iterdir())
     assert _digest(session_dir) == before
 
 

@@ -20,7 +20,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from tests.test_session import env, make_session, synthetic_trial
+from tests.test_session import EXO_ILC, env, make_session, synthetic_trial
 from tests.test_session_serve import Browser, until
 from tests.tools import CHROMIUM, need
 
@@ -274,3 +274,27 @@ window.done = 1;
         browser.close()
         evil.shutdown()
         evil.server_close()
+
+
+def test_a_server_on_every_interface_warns_in_one_line_and_still_refuses_names(tmp_path):
+    """--host 0.0.0.0: reachable by the machine's addresses (any IP literal as Host), never
+    by a DNS name; the console says so in one line, no Python warning."""
+    s = make_session(tmp_path / "S")
+    (tmp_path / "inbox").mkdir()
+    argv = [EXO_ILC, "session", "serve", str(s.root)]
+    argv += ["--inbox", str(tmp_path / "inbox"), "--host", "0.0.0.0"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env())  # fmt: skip
+    try:
+        first, second = proc.stdout.readline(), proc.stdout.readline()
+        assert "page http://0.0.0.0:" in first, (first, proc.stderr.read() if proc.poll() else "")
+        assert second.startswith("warning: serving on 0.0.0.0: anyone who can reach"), second
+        port = int(first.split("0.0.0.0:")[1].split("/")[0])
+        for host, code in ((f"10.9.8.7:{port}", 200), (f"[fe80::1]:{port}", 200),
+                           (f"localhost:{port}", 200), (f"evil.example:{port}", 421),
+                           ("10.9.8.7:1", 421)):  # fmt: skip
+            assert request(port, "GET", "/api/version", host=host)[0] == code, host
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+    assert "Warning" not in proc.stderr.read()

@@ -245,6 +245,12 @@ def plan_session(
         raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
     if root.is_symlink():
         raise ExoIlcInputError(f"{root}: a symbolic link; give the folder it points to")
+    for parent in Path(os.path.abspath(root)).parents:
+        if (parent / "session.json").is_file():
+            raise ExoIlcInputError(
+                f"{root}: inside the session folder {str(parent)!r}; a session is a folder of "
+                "its own"
+            )
     if root.exists():
         if not root.is_dir():
             raise ExoIlcInputError(f"{root}: exists and is not a folder")

@@ -25,7 +25,7 @@ from exo_ilc.config.checks import check_names, merge
 from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import atomic_write_bytes
+from exo_ilc.io import atomic_write_bytes, check_outside_session
 from exo_ilc.parallel.runner import RunOutcome, Task, TaskStore, run_tasks
 from exo_ilc.report.cohort_tables import (
     CSV_HEAD,
@@ -277,6 +277,7 @@ def _claim_folder(out: Path, manifest: Path) -> dict | None:
     """
     if out.exists() and not out.is_dir():
         raise ExoIlcInputError(f"--out {str(out)!r}: exists and is not a folder")
+    check_outside_session(manifest, "--out")
     if not out.is_dir() or not any(p.is_file() or p.is_symlink() for p in out.rglob("*")):
         return None  # new, or only empty folders (e.g. a tasks/ made ready for it)
     if not manifest.is_file():

@@ -75,3 +75,53 @@ def test_legends_and_line_labels_stay_off_the_data_and_each_other(page):
             assert not _overlap(label, chart["plot"]), (label, chart["plot"])
             for other in chart["labels"][:i]:
                 assert not _overlap(label, other), (label, other)
+
+
+def test_a_seven_joint_session_has_a_column_and_a_chart_per_joint_by_its_names(tmp_path):
+    """The 7-joint arm: seven error columns, each chart named by the arm's own joint names,
+    and still no label over the data."""
+    import numpy as np
+
+    from exo_ilc.config.scenario import load_scenario
+    from exo_ilc.io import csv_bytes
+    from exo_ilc.session.session import Session
+    from exo_ilc.sim.setup import build_arms, build_plant
+    from tests.test_session_ndof import CONFIG
+
+    chromium = need("chromium", CHROMIUM, "apt-get install chromium")
+    (tmp_path / "arm7.toml").write_text(CONFIG)
+    scenario = load_scenario(tmp_path / "arm7.toml")
+    ref = scenario.reference()
+    (tmp_path / "ref.csv").write_bytes(csv_bytes(["t", *(f"q{j + 1}" for j in range(7))],
+                                                 np.column_stack([ref.t, ref.q])))  # fmt: skip
+    s = Session.create(tmp_path / "S", tmp_path / "ref.csv", config=tmp_path / "arm7.toml")
+    res = build_plant(scenario, "nonlinear", build_arms(scenario)).run_trial(
+        s.next_feedforward().u_ff, s.reference, scenario.feedback()
+    )
+    d = res.data
+    cols = ["t", *(f"{p}{j + 1}" for p in ("q", "qd", "qdd", "tau") for j in range(7))]
+    path = tmp_path / "trial_1.csv"
+    path.write_bytes(csv_bytes(cols, np.column_stack([d.t, d.q, d.qd, d.qdd, res.torque])))
+    s.add(path)
+    report = write_report(s.root, tmp_path / "report.html")
+    browser = Browser(chromium, tmp_path / "profile")
+    try:
+        browser.call("Page.enable")
+        browser.call("Page.navigate", url=report.as_uri())
+        assert until(lambda: browser.js("document.querySelectorAll('.chart').length") > 10, 30)
+        heads = browser.js(
+            "Array.from(document.querySelectorAll('#trials th')).map(x => x.textContent)"
+        )
+        assert heads[2:9] == [f"max |e| q{j + 1} (deg)" for j in range(7)], heads
+        titles = browser.js(
+            "Array.from(document.querySelectorAll('#angles .chart svg text.title'))"
+            ".map(x => x.textContent)"
+        )
+        names = [n.replace("_", " ") for n in scenario.joint_names]
+        assert titles == [f"q{j + 1} {n}" for j, n in enumerate(names)], titles
+        for chart in json.loads(browser.js(BOXES)):
+            for i, label in enumerate(chart["labels"]):
+                assert not _overlap(label, chart["plot"]), label
+                assert not any(_overlap(label, o) for o in chart["labels"][:i]), label
+    finally:
+        browser.close()

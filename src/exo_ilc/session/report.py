@@ -147,6 +147,7 @@ def page_data(session, cache: dict | None = None) -> dict:
         "law": session.law_name,
         "version": version(session),
         "joints": [f"q{j + 1}" for j in range(ref.q.shape[1])],
+        "joint_names": [str(x) for x in session.joints],
         "t": _round(ref.t[idx]),
         "q_ref_deg": _round(np.rad2deg(ref.q[idx]).T),
         "tolerance": status.tolerance,

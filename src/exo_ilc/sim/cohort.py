@@ -277,7 +277,7 @@ def _claim_folder(out: Path, manifest: Path) -> dict | None:
     """
     if out.exists() and not out.is_dir():
         raise ExoIlcInputError(f"--out {str(out)!r}: exists and is not a folder")
-    check_outside_session(manifest, "--out")
+    check_outside_session(out, "--out")  # under a session; a session itself: below
     if not out.is_dir() or not any(p.is_file() or p.is_symlink() for p in out.rglob("*")):
         return None  # new, or only empty folders (e.g. a tasks/ made ready for it)
     if not manifest.is_file():

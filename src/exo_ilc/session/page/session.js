@@ -5,7 +5,11 @@
   var NS = "http://www.w3.org/2000/svg";
   var COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
                 "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
-  var JOINT_NAMES = ["q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion"];
+  // "q1 shoulder abduction": the column's name and the arm's own name for the joint
+  function jointName(data, j) {
+    var own = (data.joint_names || [])[j];
+    return data.joints[j] + (own ? " " + String(own).replace(/_/g, " ") : "");
+  }
 
   function el(tag, attrs, parent) {
     var e = document.createElementNS(NS, tag);
@@ -83,7 +87,9 @@
       el("line", {x1: L, x2: W - R, y1: py(v), y2: py(v), stroke: "#eee"}, svg);
       text(svg, L - 4, py(v) + 4, spec.logy ? "1e" + v : fmt(v), "end");
     });
-    text(svg, 4, 14, spec.title, "start", 12).setAttribute("font-weight", "bold");
+    var title = text(svg, 4, 14, spec.title, "start", 12);
+    title.setAttribute("font-weight", "bold");
+    title.setAttribute("class", "title");
     text(svg, (L + W - R) / 2, H - 6, spec.xlabel || "", "middle");
     var yl = text(svg, 12, (T + H - B) / 2, spec.ylabel || "", "middle");
     yl.setAttribute("transform", "rotate(-90 12 " + (T + H - B) / 2 + ")");
@@ -203,7 +209,7 @@
                      name: "trial " + trials[k].trial, dash: trials[k].verdict === "accepted" ?
                      "" : "2,2"});
       }
-      chart(angles, {title: JOINT_NAMES[j] || data.joints[j], xlabel: "t (s)",
+      chart(angles, {title: jointName(data, j), xlabel: "t (s)",
                      ylabel: "angle (deg)", series: series});
     }
     // errors per trial
@@ -211,9 +217,9 @@
     var eseries = [];
     for (j = 0; j < nj; j++) {
       eseries.push({x: ks, y: trials.map(function (x) { return deg(x.max_abs_error[j]); }),
-                    color: COLORS[j], name: JOINT_NAMES[j] || data.joints[j], marker: true,
+                    color: COLORS[j % COLORS.length], name: jointName(data, j), marker: true,
                     line: true, markerFill: trials.map(function (x) {
-                      return x.verdict === "accepted" ? COLORS[j] : "#fff"; })});
+                      return x.verdict === "accepted" ? COLORS[j % COLORS.length] : "#fff"; })});
     }
     chart(errors, {title: "max |e| per trial (open circles: rejected or excluded)",
                    xlabel: "trial", integerX: true, ylabel: "max |e| (deg)", logy: true,
@@ -241,7 +247,7 @@
                  name: "trial " + trials[k].trial});
       }
       var lim = data.effort_limit[j];
-      chart(torques, {title: "torque " + (JOINT_NAMES[j] || data.joints[j]), xlabel: "t (s)",
+      chart(torques, {title: "torque " + (jointName(data, j)), xlabel: "t (s)",
                       ylabel: "N m", series: ts, hlines: [
                         {y: lim, color: "#d62728", name: "limit " + fmt(lim)},
                         {y: -lim, color: "#d62728", name: "-" + fmt(lim)}]});

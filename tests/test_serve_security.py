@@ -24,11 +24,13 @@ from tests.test_session import EXO_ILC, env, make_session, synthetic_trial
 from tests.test_session_serve import Browser, until
 from tests.tools import CHROMIUM, need
 
-#: A server whose connections time out after 1 s (10 s in use), as the CLI runs it.
+#: A server whose connections time out after 1 s of silence and 3 s in all (10 and 60 s in
+#: use), as the CLI runs it.
 SERVE = """
 import sys
 import exo_ilc.session.serve as serve
 serve.CONNECTION_TIMEOUT = 1.0
+serve.CONNECTION_DEADLINE = 3.0
 sys.exit(serve.serve(sys.argv[1], sys.argv[2], settle=30.0))
 """
 
@@ -192,8 +194,28 @@ def test_idle_connections_are_closed_and_bounded(server):
             c.close()
 
 
+def test_a_client_that_trickles_its_headers_is_cut_off(server):
+    """A byte every 0.5 s never trips the silence timeout; the deadline ends it."""
+    _, port, _, _ = server
+    start = time.monotonic()
+    # a blocking socket: with a timeout, even an MSG_DONTWAIT peek would wait to read
+    with socket.create_connection(("127.0.0.1", port)) as c:
+        with pytest.raises(OSError):
+            for ch in f"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nX-Slow: " + "a" * 40:
+                c.sendall(ch.encode())
+                time.sleep(0.5)
+                try:
+                    closed = c.recv(1, socket.MSG_DONTWAIT | socket.MSG_PEEK) == b""
+                except BlockingIOError:  # nothing to read: still open
+                    closed = False
+                if closed:
+                    raise ConnectionResetError("closed by the server")
+    assert 2.5 < time.monotonic() - start < 8.0
+
+
 def test_clients_that_leave_early_are_one_quiet_line_each(server):
     _, port, proc, lines = server
+    said = len(lines)
     for _ in range(30):
         c = socket.create_connection(("127.0.0.1", port), timeout=30)
         c.sendall(f"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())
@@ -204,7 +226,7 @@ def test_clients_that_leave_early_are_one_quiet_line_each(server):
     assert proc.poll() is None
     err = _nonblocking_stderr(proc)
     assert "Traceback" not in err and "Error" not in err, err
-    left = [x for x in lines if "left before its answer" in x]
+    left = [x for x in lines[said:] if "left before its answer" in x]
     assert len(left) <= 30 and all(len(x.splitlines()) == 1 for x in left)
 
 

@@ -19,8 +19,9 @@ must come as ``application/json`` (a cross-site form or ``no-cors`` fetch cannot
 without a preflight, which is never granted) from the page's own origin when the browser
 names one. Bodies are read up to :data:`MAX_BODY` bytes whatever the headers say (a
 ``Content-Length`` is required; chunked bodies are refused), each connection is closed after
-:data:`CONNECTION_TIMEOUT` s of silence, at most :data:`MAX_CONNECTIONS` are served at once,
-and a client that leaves early is one line in the log.
+:data:`CONNECTION_TIMEOUT` s of silence and after :data:`CONNECTION_DEADLINE` s in all, at
+most :data:`MAX_CONNECTIONS` are served at once, and a client that leaves early is one line
+in the log.
 
 Only one server runs per session: it holds ``DIR/.server`` (``fcntl.flock``, released by the
 kernel when the process dies) and a second one is refused with one line. SIGINT / SIGTERM
@@ -38,6 +39,7 @@ import os
 import socket
 import sys
 import threading
+import time
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -169,6 +171,9 @@ MAX_BODY = 65536
 MAX_REASON = 500
 #: Seconds a connection may stay silent before the server closes it.
 CONNECTION_TIMEOUT = 10.0
+#: Seconds a connection may last in all (one request: a client sending its headers a byte
+#: at a time, or never reading the answer, is cut off then).
+CONNECTION_DEADLINE = 60.0
 #: Connections served at once; further ones are closed at once until one ends.
 MAX_CONNECTIONS = 32
 
@@ -281,7 +286,31 @@ class _Server(ThreadingHTTPServer):
         if ":" in address[0]:
             self.address_family = socket.AF_INET6
         self.slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        self.deadlines: dict = {}  # connection -> time.monotonic() it must end by
+        self.deadlines_lock = threading.Lock()
         super().__init__(address, handler)
+        threading.Thread(target=self._cut_late, name="session-page-deadlines", daemon=True).start()
+
+    def watch(self, connection) -> None:
+        with self.deadlines_lock:
+            self.deadlines[connection] = time.monotonic() + CONNECTION_DEADLINE
+
+    def forget(self, connection) -> None:
+        with self.deadlines_lock:
+            self.deadlines.pop(connection, None)
+
+    def _cut_late(self) -> None:
+        """Shut connections past their deadline (the thread serving one then ends quietly)."""
+        while True:
+            time.sleep(min(0.25, CONNECTION_DEADLINE / 4))
+            now = time.monotonic()
+            with self.deadlines_lock:
+                late = [c for c, t in self.deadlines.items() if t <= now]
+                for c in late:
+                    del self.deadlines[c]
+            for c in late:
+                with contextlib.suppress(OSError):
+                    c.shutdown(socket.SHUT_RDWR)
 
     def process_request(self, request, client_address):
         if not self.slots.acquire(blocking=False):  # too many at once: this one is closed
@@ -310,6 +339,15 @@ class _Server(ThreadingHTTPServer):
 def _handler(server: SessionServer, log: Callable[[str], None], host: str, port: int):
     class Handler(BaseHTTPRequestHandler):
         timeout = CONNECTION_TIMEOUT  # per connection: a silent client is closed
+
+        def setup(self):
+            super().setup()
+            self.server.watch(self.connection)
+
+        def finish(self):
+            self.server.forget(self.connection)
+            with contextlib.suppress(OSError):  # a client gone mid-answer: nothing to flush
+                super().finish()
 
         def log_message(self, format, *args):  # noqa: A002 - the base class's name
             pass

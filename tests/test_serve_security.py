@@ -130,6 +130,8 @@ def test_an_exclusion_needs_json_from_the_pages_own_origin(server):
         ([1, "x"], "not a JSON object"),
         (b"\xff\xfe", "not JSON"),
         (b"{", "not JSON"),
+        (b"[" * 60000, "not JSON"),  # nested past the parser's recursion limit
+        (b'{"trial": 1, "reason": "x", "trial": 1.5}', "got 1.5"),  # the last key counts
         ({"trial": 99, "reason": "x"}, "99"),
         ({"trial": 0, "reason": "x"}, "0"),
     ],

@@ -252,7 +252,7 @@ def exclusion_request(body: bytes) -> tuple[int, str]:
     """
     try:
         doc = json.loads(body.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
+    except (UnicodeDecodeError, ValueError, RecursionError):  # RecursionError: [[[[...
         raise RequestRefused(400, 'body: not JSON; send {"trial": k, "reason": "..."}') from None
     if not isinstance(doc, dict):
         raise RequestRefused(400, 'body: not a JSON object; send {"trial": k, "reason": "..."}')

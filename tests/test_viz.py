@@ -230,6 +230,14 @@ def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
         assert all(a.startswith("127.0.0.1:") for a in addresses), addresses
         with urllib.request.urlopen(url, timeout=10) as resp:
             assert resp.status == 200 and b"meshcat" in resp.read().lower()
+        # a DNS-rebinding name is refused, for the page and for the scene's websocket
+        import http.client
+
+        for path, extra in (("/static/", {}), ("/", {"Upgrade": "websocket"})):
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", path, headers={"Host": f"attacker.example:{port}", **extra})
+            assert conn.getresponse().status == 421, path
+            conn.close()
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 130
     finally:

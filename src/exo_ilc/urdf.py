@@ -24,9 +24,10 @@ import yourdfpy
 from lxml import etree
 
 from exo_ilc.arm import ArmParameters, LimbParameters, Segment
-from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
+from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes, captured_stderr_fd, check_outside_session
 from exo_ilc.meshes import MissingMeshWarning, package_dirs, resolve_mesh
+from exo_ilc.urdf_chain import check_inertia_moves, check_limits, check_serial, weld_off_chain
 
 __all__ = [
     "arm_urdf_text",
@@ -458,117 +459,6 @@ class UrdfModels:
         return tuple(self.model.names[1:])
 
 
-def _weld_off_chain(root, tip: str, where: str) -> list[str]:
-    """Make fixed every movable joint that is not on the way from the root to ``tip``."""
-    joints = root.findall("joint")
-    if tip not in {link.get("name") for link in root.findall("link")}:
-        raise ExoIlcInputError(f"{where}: tip link {tip!r} does not exist")
-    parent_joint = {j.find("child").get("link"): j for j in joints}
-    on_chain, link = set(), tip
-    while link in parent_joint:
-        on_chain.add(parent_joint[link].get("name"))
-        link = parent_joint[link].find("parent").get("link")
-    welded = []
-    for joint in joints:
-        if joint.get("name") not in on_chain and joint.get("type") != "fixed":
-            joint.set("type", "fixed")
-            for mimic in joint.findall("mimic"):
-                joint.remove(mimic)
-            welded.append(joint.get("name"))
-    for joint in joints:  # a joint that mimics a welded one
-        for mimic in joint.findall("mimic"):
-            if mimic.get("joint") in welded:
-                joint.remove(mimic)
-    return welded
-
-
-def _check_serial(root, where: str) -> None:
-    """Refuse a tree in which two branches lead to movable joints, naming the link."""
-    below: dict[str, list] = {}
-    for joint in root.findall("joint"):
-        below.setdefault(joint.find("parent").get("link"), []).append(joint)
-
-    moving: dict[str, bool] = {}  # link -> a movable joint below it (no recursion: long chains)
-    for top in below:
-        stack, entered = [(top, False)], set()
-        while stack:
-            link, ready = stack.pop()
-            if link in moving:
-                continue
-            kids = below.get(link, [])
-            if ready:
-                moving[link] = any(
-                    j.get("type") != "fixed" or moving.get(j.find("child").get("link"), False)
-                    for j in kids
-                )
-            elif link not in entered:
-                entered.add(link)
-                stack.append((link, True))
-                stack.extend((j.find("child").get("link"), False) for j in kids)
-
-    def moves(joint) -> bool:
-        child = joint.find("child").get("link")
-        return joint.get("type") != "fixed" or moving.get(child, False)
-
-    for link, joints in below.items():
-        leading = [j.get("name") for j in joints if moves(j)]
-        if len(leading) > 1:
-            raise UnsupportedChainError(
-                f"{where}: the tree branches at link {link!r}: joints {leading[0]!r} and "
-                f"{leading[1]!r} both lead to movable joints; exo-ilc needs a serial chain "
-                "(choose a tip link to keep one branch)"
-            )
-
-
-def _check_limits(root, where: str) -> None:
-    """Refuse a movable joint whose ``<limit>`` is inverted or not positive, naming it."""
-    for joint in root.findall("joint"):
-        limit = joint.find("limit")
-        if joint.get("type") in (None, "fixed") or limit is None:
-            continue
-        name = f"{where}: joint {joint.get('name')!r}: <limit>"
-        for key in ("effort", "velocity"):
-            if limit.get(key) is not None and not float(limit.get(key)) > 0:
-                raise ExoIlcInputError(f"{name} {key} must be > 0, got {limit.get(key)}")
-        lo, hi = limit.get("lower"), limit.get("upper")
-        if joint.get("type") != "continuous" and lo is not None and hi is not None:
-            if not float(lo) < float(hi):
-                raise ExoIlcInputError(f"{name} lower {lo} must be below upper {hi}")
-
-
-def _check_inertia_moves(model, where: str) -> None:
-    """Refuse a joint that moves no mass (a singular mass matrix), naming it."""
-    import pinocchio as pin
-
-    if model.nv == 0:
-        return
-    data = model.createData()
-    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -1.0)
-    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, 1.0)
-    rng = np.random.default_rng(0)
-    for q in (pin.neutral(model), *(rng.uniform(np.minimum(lo, hi), np.maximum(lo, hi))
-                                    for _ in range(2))):  # fmt: skip
-        if model.nq != model.nv:  # continuous joints: no limits to sample in
-            q = pin.neutral(model)
-        diag = np.diag(pin.crba(model, data, q))
-        scale = max(float(np.max(np.abs(diag))), 1e-300)
-        weak = np.flatnonzero(~(diag > 1e-12 * scale))
-        if weak.size:
-            raise ExoIlcInputError(
-                f"{where}: joint {_velocity_joint(model, int(weak[0]))!r} moves no mass: "
-                "the links after it have no mass or inertia about its axis (give the last "
-                "links an <inertial>); its acceleration would be undefined"
-            )
-
-
-def _velocity_joint(model, v: int) -> str:
-    """The name of the joint that velocity index ``v`` belongs to."""
-    for j in range(1, model.njoints):
-        if model.idx_vs[j] <= v < model.idx_vs[j] + model.nvs[j]:
-            return str(model.names[j])
-    return str(v)
-
-
 def _resolve_geometry(root, path: Path) -> list[str]:
     """Point every mesh of ``root`` at its file; drop the visuals/collisions not found."""
     dirs = package_dirs(path)
@@ -628,9 +518,9 @@ def build_models(
     path = Path(path)
     urdf = load_urdf(path)  # numbers, structure and physics, naming the link or joint
     root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
-    welded = _weld_off_chain(root.getroot(), tip, str(path)) if tip is not None else []
-    _check_serial(root.getroot(), str(path))
-    _check_limits(root.getroot(), str(path))
+    welded = weld_off_chain(root.getroot(), tip, str(path)) if tip is not None else []
+    check_serial(root.getroot(), str(path))
+    check_limits(root.getroot(), str(path))
     missing = _resolve_geometry(root.getroot(), path) if geometry else []
     xml = etree.tostring(root, encoding="unicode")
     with captured_stderr_fd() as stderr:  # urdfdom prints to fd 2: keep it off the screen
@@ -645,7 +535,7 @@ def build_models(
         raise ExoIlcInputError(
             f"{path}: Pinocchio cannot load it: {failed}" + (f" ({said})" if said else "")
         ) from failed
-    _check_inertia_moves(model, str(path))
+    check_inertia_moves(model, str(path))
     shapes = [pin.GeometryModel(), pin.GeometryModel()]
     for i, kind in enumerate((pin.GeometryType.COLLISION, pin.GeometryType.VISUAL)):
         with captured_stderr_fd():

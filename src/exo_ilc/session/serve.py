@@ -33,7 +33,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
-import ipaddress
 import json
 import os
 import socket
@@ -50,6 +49,7 @@ from exo_ilc.session.session import Session
 from exo_ilc.session.status import printable_name
 from exo_ilc.session.store import LOCK_WAIT
 from exo_ilc.session.watch import check_inbox, check_watch_arguments, watch
+from exo_ilc.viz.hosts import host_allowed
 
 __all__ = [
     "LOOPBACK",
@@ -184,46 +184,6 @@ class RequestRefused(Exception):
     def __init__(self, status: int, message: str):
         super().__init__(message)
         self.status = status
-
-
-def host_allowed(value: str | None, host: str, port: int) -> bool:
-    """Whether a request's ``Host`` header names this server (no DNS-rebinding page does).
-
-    Parameters
-    ----------
-    value : str or None
-        The request's ``Host`` header.
-    host : str
-        The address the server listens on (``--host``).
-    port : int
-        Its port.
-
-    Returns
-    -------
-    bool
-        True for ``NAME:PORT`` with NAME 127.0.0.1, localhost, [::1] or ``host`` itself (IPv6
-        in brackets); on a wildcard address (0.0.0.0, ::) also any IP address literal. A
-        name a DNS server answers for (``attacker.example``) is never allowed.
-
-    Examples
-    --------
-    >>> host_allowed("localhost:8000", "127.0.0.1", 8000)
-    True
-    >>> host_allowed("attacker.example:8000", "127.0.0.1", 8000)
-    False
-    """
-    name, sep, given = (value or "").strip().lower().rpartition(":")
-    if not sep or given != str(port):
-        return False
-    if name in ("127.0.0.1", "localhost", "[::1]", f"[{host}]" if ":" in host else host):
-        return True
-    if host in ("0.0.0.0", "::"):
-        try:
-            ipaddress.ip_address(name[1:-1] if name.startswith("[") else name)
-        except ValueError:
-            return False
-        return True
-    return False
 
 
 def exclusion_request(body: bytes) -> tuple[int, str]:

@@ -14,6 +14,7 @@ import sys
 
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
+from exo_ilc.viz.hosts import host_allowed
 from exo_ilc.viz.scene import RecordingWindow
 
 __all__ = ["LoopbackBridge", "serve", "LOOPBACK"]
@@ -36,8 +37,33 @@ class LoopbackBridge(ZMQWebSocketBridge):
         super().__init__(host=host, port=port)
 
     def make_app(self):
-        """The upstream tornado app, with ``listen`` pinned to this bridge's host (loopback)."""
-        app = super().make_app()
+        """meshcat's tornado app: ``listen`` pinned to this bridge's host, ``Host`` checked.
+
+        Every request must name the server by a loopback name or its address
+        (:func:`~exo_ilc.viz.hosts.host_allowed`): a DNS-rebinding page cannot read the
+        scene (the patient's recorded motion) through the viewer's websocket.
+        """
+        import tornado.web
+        from meshcat.servers import zmqserver as upstream
+
+        host = self.host
+
+        class Checked:
+            def prepare(self):
+                if not host_allowed(self.request.headers.get("Host"), host, None):
+                    raise tornado.web.HTTPError(421, "this viewer answers only to its address")
+                return super().prepare()
+
+        class Static(Checked, upstream.StaticFileHandlerNoCache):
+            pass
+
+        class Socket(Checked, upstream.WebSocketHandler):
+            pass
+
+        static = {"path": upstream.VIEWER_ROOT, "default_filename": upstream.VIEWER_HTML}
+        app = tornado.web.Application(
+            [(r"/static/(.*)", Static, static), (r"/", Socket, {"bridge": self})]
+        )
         # Upstream calls app.listen(port) with no address: all interfaces. Pin it.
         app.listen = functools.partial(app.listen, address=self.host)
         return app

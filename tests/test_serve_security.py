@@ -322,3 +322,13 @@ def test_a_server_on_every_interface_warns_in_one_line_and_still_refuses_names(t
         proc.terminate()
         proc.wait(timeout=60)
     assert "Warning" not in proc.stderr.read()
+
+
+def test_a_loopback_server_names_its_ssh_tunnel(server):
+    """On a headless machine the page is reached through a tunnel: the console says how."""
+    _, port, _, lines = server
+    assert until(lambda: len(lines) >= 2, 10), lines
+    assert lines[1].strip() == (
+        f"from another machine: ssh -N -L {port}:127.0.0.1:{port} USER@THIS_HOST, then open "
+        f"http://127.0.0.1:{port}/"
+    )

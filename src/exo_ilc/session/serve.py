@@ -471,7 +471,7 @@ def serve(
             log(f"session {session.root}: page {url} (loopback only unless --host)")
             if host in (LOOPBACK, "localhost", "::1"):
                 log(
-                    f"from another machine: ssh -N -L {bound}:127.0.0.1:{bound} USER@THIS_HOST, "
+                    f"from another machine: ssh -N -L {bound}:{name}:{bound} USER@THIS_HOST, "
                     f"then open http://127.0.0.1:{bound}/"
                 )
             else:

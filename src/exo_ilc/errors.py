@@ -29,3 +29,11 @@ class SimulationDiverged(RuntimeError):
         super().__init__(message)
         self.iteration = iteration
         self.sample = sample
+
+
+class UpdateRefused(RuntimeError):
+    """A learning law declines one update (a non-finite intermediate, a model it cannot build).
+
+    The trial that caused it is kept out of what the law learned; the caller proposes a
+    finite fallback and says why in one line.
+    """

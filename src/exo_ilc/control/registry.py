@@ -14,6 +14,7 @@ import numpy as np
 from exo_ilc.control.assist import AssistForgetting, AssistNormOptimal, AssistOptions
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.constrained import ConstrainedNormOptimal
+from exo_ilc.control.increment_ilc import IncrementILC
 from exo_ilc.control.laws import PDD2, NoLearning, PDType, PType, QFiltered
 from exo_ilc.control.lawspec import (
     REGISTRY,
@@ -330,6 +331,43 @@ register(
         },
         needs=("patient_model",),
         self_limiting=True,
+    )
+)
+
+
+# --- learning an unknown patient (control/increment_ilc.py) ---
+def _increment(c: LawContext, p: dict):
+    law = IncrementILC(
+        c.provider("linearize", "increment_ilc"),
+        c.feedback,
+        c.dt,
+        c.n_samples,
+        rho=p["rho"],
+        knots=int(p["knots"]),
+        prior_weight=p["prior_weight"],
+        smoothness=p["smoothness"],
+        forgetting=p["forgetting"],
+        cutoff=p["cutoff"] or None,
+        history=c.providers.get("session_trials"),
+    )
+    return law, c.feedback
+
+
+register(
+    LawSpec(
+        "increment_ilc",
+        "norm-optimal on the patient's increment (d tau = M dqdd + C dqd + K dq, time-varying) "
+        "fitted from the trials and the exoskeleton's own controller",
+        _increment,
+        {
+            "rho": Param(3e-3, hi=1e6, per_joint=False, **_POS),
+            "knots": Param(5, lo=1, hi=100, per_joint=False),
+            "prior_weight": Param(1e-3, hi=1e6, per_joint=False, **_POS),
+            "smoothness": Param(1e-3, lo=0.0, hi=1e6, per_joint=False),
+            "forgetting": Param(1.0, hi=1.0, per_joint=False, **_POS),
+            "cutoff": Param(0.0, lo=0.0, hi=1e4, per_joint=False),
+        },
+        needs=("linearize",),
     )
 )
 

@@ -11,7 +11,8 @@ def default_providers(session) -> dict:
     """Sim-layer models every session offers its law, beside ``session_trials``.
 
     ``"patient_model"``: the patient's arm identified from the session's trials (the
-    Newton-type laws, :class:`~exo_ilc.sim.patient_model.PatientModel`). A session's law is
+    Newton-type laws, :class:`~exo_ilc.sim.patient_model.PatientModel`); ``"linearize"``: the
+    exoskeleton's computed torque along a trajectory with its derivatives (the increment law). A session's law is
     built anew for every ``add`` (each command is its own process), so the model is warm-started
     from every trial stored so far and the law's update then adds the new one. Adaptive
     computed torque is refused: the exoskeleton's own controller holds that model, and a
@@ -37,4 +38,6 @@ def default_providers(session) -> dict:
         model.warm_start(session.trials())
         return model
 
-    return {"patient_model": patient_model}
+    from exo_ilc.sim.torque_map import linearize_provider
+
+    return {"patient_model": patient_model, "linearize": linearize_provider(session.model)}

@@ -11,6 +11,9 @@ place a run (the paper job, ``compare``, cohorts) builds them:
 * ``"trial_torque_map"`` -- the computed-torque map along the last trial with the actuator
   limits of the next one (constrained ILC and anti-windup; only with saturation on;
   :func:`~exo_ilc.sim.torque_map.torque_providers`);
+* ``"linearize"`` -- ``(q, qd, a) -> TorqueMap``: the controller's nominal computed torque
+  along a trajectory with its state derivatives at the commands ``a``
+  (:func:`~exo_ilc.sim.torque_map.torque_map_along`; the increment law);
 * ``"patient_model"`` -- a factory ``(feedback, adaptive=False) -> PatientModel``: the patient's
   arm identified from the trials and the closed loop re-linearized along the last one
   (Newton-type ILC; :class:`~exo_ilc.sim.patient_model.PatientModel`). Each call starts a new
@@ -27,7 +30,7 @@ from exo_ilc.reference import Reference
 from exo_ilc.sim.human import reference_torque_map
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
 from exo_ilc.sim.plant import Plant
-from exo_ilc.sim.torque_map import FatigueSchedule, torque_providers
+from exo_ilc.sim.torque_map import FatigueSchedule, linearize_provider, torque_providers
 
 __all__ = ["law_providers"]
 
@@ -69,6 +72,10 @@ def law_providers(
         base = patient_options or PatientModelOptions()
         return PatientModel(nominal, reference, feedback, replace(base, adaptive=adaptive))
 
-    out = {"torque_map": reference_torque_map(nominal, reference), "patient_model": patient_model}
+    out = {
+        "torque_map": reference_torque_map(nominal, reference),
+        "patient_model": patient_model,
+        "linearize": linearize_provider(nominal),
+    }
     out.update(torque_providers(arms or SimpleNamespace(nominal=nominal), plant, fatigue))
     return out

@@ -64,6 +64,25 @@ def torque_map_along(
     return TorqueMap(A, c, limit, dq, dv)
 
 
+def linearize_provider(arm: ArmModel):
+    """``linearize(q, qd, a) -> TorqueMap``: :func:`torque_map_along` on ``arm``, no limits.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        The controller's nominal model.
+
+    Returns
+    -------
+    callable
+    """
+
+    def linearize(q, qd, a) -> TorqueMap:
+        return torque_map_along(arm, q, qd, np.inf, a=a)
+
+    return linearize
+
+
 class ComputedTorqueMap:
     """``tmap(trial)``: the nominal computed-torque map along a trial, with the next limits.
 

@@ -1,0 +1,205 @@
+"""Learning an unknown patient: norm-optimal steps on the patient's increment fitted from the trials.
+
+:class:`IncrementILC` makes no assumption about the patient's structure (rigid arm, muscles,
+shoulder girdle, passive moments, tone): after every trial it refits the patient's
+*increment* -- the map from a change of motion to the change of the torque the exoskeleton
+had to apply, ``d tau = M(t) d qdd + C(t) d qd + K(t) d q`` (eq. I1 of
+:mod:`exo_ilc.control.increment`) -- from the differences between the trials so far, combines
+it with the exoskeleton's own computed-torque + PD controller (known exactly, linearized
+along the trial by the sim layer) into the lifted LTV map from a feedforward change to a
+position change (eq. I2), and takes the norm-optimal step of Amann, Owens & Rogers (1996) on
+that map,
+
+    du = argmin |e - G du|^2 + r |du|^2,    r = rho * dt / mean(Kp)^2,
+
+r scaled by the sample time (so the step does not change with the sampling) and by the inner
+loop's static gain ``1/Kp`` (so rho means the same whatever the gains). Before the first pair
+the increment is the nominal arm's own (the first step is the nominal closed loop's).
+
+A step that made the error worse (2-norm of the error over the trial, against the best trial
+so far) is not followed: the next step starts from the best trial's feedforward with half
+the scale; a step that made it better doubles the scale back towards one. Every later
+proposal differs from every earlier one, so a refused or repeated trial is never a dead end.
+
+The law never imports Pinocchio: ``linearize(q, qd, a)`` is a provider of the sim layer
+returning the controller's computed-torque map along a trajectory
+(:class:`~exo_ilc.control.torque_limits.TorqueMap` with its state derivatives).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
+from exo_ilc.control.increment import IncrementEstimator, increment_closed_loop
+from exo_ilc.control.torque_limits import TorqueMap
+from exo_ilc.errors import ExoIlcInputError, UpdateRefused
+
+__all__ = ["IncrementILC"]
+
+
+class IncrementILC(LearningLaw):
+    """Norm-optimal ILC on the patient's increment estimated from the trials.
+
+    Parameters
+    ----------
+    linearize : callable
+        ``linearize(q, qd, a) -> TorqueMap``: the controller's nominal computed torque
+        ``A(q) a + n(q, qd)`` along a trajectory with its derivatives ``dq, dv`` at ``a``
+        (the sim layer's ``"linearize"`` provider).
+    feedback : PDFeedback
+        The exoskeleton's PD gains.
+    dt : float
+        Sample time (s).
+    n_samples : int
+        Samples per trial.
+    rho : float
+        Dimensionless regularisation of the step (``r = rho dt / mean(Kp)^2``).
+    knots, prior_weight, smoothness, forgetting, cutoff :
+        Of the estimator (:class:`~exo_ilc.control.increment.IncrementEstimator`).
+    history : callable, optional
+        ``history() -> list[TrialData]``: trials already run (a session's stored trials),
+        replayed into the estimator and the step scale before the first update.
+    name : str, optional
+    """
+
+    name = "increment_ilc"
+
+    def __init__(
+        self,
+        linearize: Callable[[np.ndarray, np.ndarray, np.ndarray], TorqueMap],
+        feedback: PDFeedback,
+        dt: float,
+        n_samples: int,
+        rho: float = 3e-3,
+        knots: int = 5,
+        prior_weight: float = 1e-3,
+        smoothness: float = 1e-3,
+        forgetting: float = 1.0,
+        cutoff: float | None = None,
+        history: Callable[[], list[TrialData]] | None = None,
+        name: str | None = None,
+    ):
+        if not callable(linearize):
+            raise ExoIlcInputError("increment_ilc needs the controller's linearization provider")
+        if name:
+            self.name = name
+        self.linearize, self.feedback = linearize, feedback
+        self.dt, self.N = float(dt), int(n_samples)
+        self.n = int(np.size(feedback.kp))
+        self.rho = float(rho)
+        kp = float(np.mean(np.asarray(feedback.kp, float)))
+        self.r = self.rho * self.dt / kp**2
+        self.estimator = IncrementEstimator(
+            self.N, self.n, self.dt, knots, prior_weight, smoothness, cutoff, forgetting
+        )
+        self._history = history
+        self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
+        self.scale = 1.0
+        self.last_info: dict = {}
+
+    # ------------------------------------------------------------------ state
+    def _torque(self, trial: TrialData) -> np.ndarray:
+        if trial.tau is not None:
+            return trial.tau
+        return self.linearize(trial.q, trial.qd, trial.u).torque(trial.u)
+
+    def _observe(self, trial: TrialData) -> tuple[np.ndarray, float]:
+        """Add a trial to the fit and the step-scale state: (u_ff to step from, scale)."""
+        tau = self._torque(trial)
+        self.estimator.add(trial.q, trial.qd, trial.qdd, tau)
+        norm = float(np.linalg.norm(trial.e))
+        if self._best is None or norm <= self._best[0]:
+            if self._best is not None:
+                self.scale = min(1.0, 2.0 * self.scale)
+            self._best = (norm, np.array(trial.u_ff, float))
+            return trial.u_ff, self.scale
+        self.scale *= 0.5
+        return self._best[1], self.scale
+
+    def _replay(self) -> None:
+        history, self._history = self._history, None
+        for past in history() if history is not None else []:
+            self._observe(past)
+
+    # ------------------------------------------------------------------ the step
+    def model(self, trial: TrialData):
+        """The lifted LTV model (eq. I2) along ``trial`` from the current estimate.
+
+        Parameters
+        ----------
+        trial : TrialData
+
+        Returns
+        -------
+        tuple
+            ``(LTVLifted, Increment)``.
+        """
+        kp = np.diag(np.broadcast_to(np.asarray(self.feedback.kp, float), (self.n,)))
+        kv = np.diag(np.broadcast_to(np.asarray(self.feedback.kv, float), (self.n,)))
+        ctrl = self.linearize(trial.q, trial.qd, trial.u)
+        nominal = self.linearize(trial.q, trial.qd, trial.qdd)
+        inc = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
+        t_q = ctrl.dq - ctrl.A @ kp
+        t_v = ctrl.dv - ctrl.A @ kv
+        return increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A), inc
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Refit the increment with this trial, relinearize along it, take the step.
+
+        Overrides :meth:`LearningLaw.update`.
+
+        Raises
+        ------
+        UpdateRefused
+            When an intermediate is not finite (the trial is kept out of the fit).
+        """
+        if trial.t.size != self.N or trial.n != self.n:
+            raise ExoIlcInputError(
+                f"increment_ilc: trial of {trial.t.size} samples x {trial.n} joints, "
+                f"expected {self.N} x {self.n}"
+            )
+        self._replay()
+        for name in ("q", "qd", "qdd", "u", "u_ff"):
+            x = getattr(trial, name)
+            if not np.all(np.isfinite(x)):
+                k = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+                raise UpdateRefused(f"the trial's {name} is not finite at sample {k}")
+        base, scale = self._observe(trial)
+        with np.errstate(all="ignore"):
+            try:
+                lifted, inc = self.model(trial)
+                step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
+            except (np.linalg.LinAlgError, ExoIlcInputError) as err:
+                raise UpdateRefused(f"the patient's increment gave no model ({err})") from None
+        if not np.all(np.isfinite(step)):
+            raise UpdateRefused("the step on the patient's increment is not finite")
+        u = np.asarray(base, float) + scale * step
+        n = self.n
+        info = {
+            "increment_pairs": np.full(n, float(inc.pairs)),
+            "increment_residual": np.full(n, inc.residual),
+            "step_scale": np.full(n, scale),
+            "from_best_trial": np.full(n, float(base is not trial.u_ff)),
+        }
+        self.last_info = info
+        return LearningUpdate(u, info)
+
+    def describe(self) -> dict:
+        """Name, regularisation and the estimator's settings.
+
+        Overrides :meth:`LearningLaw.describe`.
+        """
+        est = self.estimator
+        return {
+            "name": self.name,
+            "rho": self.rho,
+            "r": self.r,
+            "knots": est.knots,
+            "prior_weight": est.prior_weight,
+            "smoothness": est.smoothness,
+            "forgetting": est.forgetting,
+            "cutoff": est.cutoff,
+        }

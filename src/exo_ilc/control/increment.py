@@ -215,9 +215,7 @@ class IncrementEstimator:
         M0, C0, K0 = (np.asarray(x, float) for x in prior)
         theta0_s = np.concatenate([M0, C0, K0], axis=2)  # (N, n, 3n): rows tau_i
         if theta0_s.shape != (self.N, n, d):
-            raise ExoIlcInputError(
-                f"increment prior must be three ({self.N}, {n}, {n}) arrays"
-            )
+            raise ExoIlcInputError(f"increment prior must be three ({self.N}, {n}, {n}) arrays")
         if self.k < 2:
             return Increment(M0, C0, K0, 0, float("nan"))
         szz, szt, stt = self._scatter()

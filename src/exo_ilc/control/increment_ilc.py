@@ -1,4 +1,4 @@
-"""Learning an unknown patient: norm-optimal steps on the patient's increment fitted from the trials.
+"""Learning an unknown patient: norm-optimal steps on its increment, fitted from the trials.
 
 :class:`IncrementILC` makes no assumption about the patient's structure (rigid arm, muscles,
 shoulder girdle, passive moments, tone): after every trial it refits the patient's
@@ -33,11 +33,11 @@ from collections.abc import Callable
 import numpy as np
 
 from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
-from exo_ilc.control.increment import IncrementEstimator, increment_closed_loop
+from exo_ilc.control.increment import Increment, IncrementEstimator, increment_closed_loop
 from exo_ilc.control.torque_limits import TorqueMap
 from exo_ilc.errors import ExoIlcInputError, UpdateRefused
 
-__all__ = ["IncrementILC"]
+__all__ = ["IncrementILC", "PatientILC"]
 
 
 class IncrementILC(LearningLaw):
@@ -98,6 +98,7 @@ class IncrementILC(LearningLaw):
         self._history = history
         self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
         self.scale = 1.0
+        self.fit_weight = 1.0
         self.last_info: dict = {}
 
     # ------------------------------------------------------------------ state
@@ -141,10 +142,32 @@ class IncrementILC(LearningLaw):
         kv = np.diag(np.broadcast_to(np.asarray(self.feedback.kv, float), (self.n,)))
         ctrl = self.linearize(trial.q, trial.qd, trial.u)
         nominal = self.linearize(trial.q, trial.qd, trial.qdd)
-        inc = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
+        prior = (nominal.A, nominal.dv, nominal.dq)
+        fitted = self.estimator.fit(prior)
         t_q = ctrl.dq - ctrl.A @ kp
         t_v = ctrl.dv - ctrl.A @ kv
-        return increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A), inc
+        # The trials ran, so the real closed loop is stable along them: an estimate whose
+        # frozen-time closed loop is not is drawn towards the prior (whose loop is the
+        # nominal PD's) until it is.
+        inc, weight = fitted, 1.0
+        for _ in range(8):
+            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
+            if np.abs(np.linalg.eigvals(lifted.A)).max() <= 1.0 + 1e-9:
+                break
+            weight *= 0.5
+            inc = Increment(
+                *(
+                    weight * f + (1 - weight) * p0
+                    for f, p0 in zip((fitted.M, fitted.C, fitted.K), prior, strict=True)
+                ),
+                fitted.pairs,
+                fitted.residual,
+            )
+        else:
+            inc = Increment(*prior, fitted.pairs, fitted.residual)
+            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
+        self.fit_weight = weight
+        return lifted, inc
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Refit the increment with this trial, relinearize along it, take the step.
@@ -182,6 +205,7 @@ class IncrementILC(LearningLaw):
             "increment_pairs": np.full(n, float(inc.pairs)),
             "increment_residual": np.full(n, inc.residual),
             "step_scale": np.full(n, scale),
+            "fit_weight": np.full(n, self.fit_weight),
             "from_best_trial": np.full(n, float(base is not trial.u_ff)),
         }
         self.last_info = info
@@ -202,4 +226,75 @@ class IncrementILC(LearningLaw):
             "smoothness": est.smoothness,
             "forgetting": est.forgetting,
             "cutoff": est.cutoff,
+        }
+
+
+class PatientILC(LearningLaw):
+    """The rigid identification where it explains the patient, the increment where not.
+
+    Every trial goes to both laws. The step taken is :class:`~exo_ilc.control.newton.
+    NewtonILC`'s (the patient's arm identified as a rigid body, Gauss-Newton on it) while
+    that identification explains how the trials differ -- its relative residual at most
+    ``rigid_residual`` (measured: below 0.12 for rigid arms with masses up to x2, 0.3-0.9 on
+    the musculoskeletal arm) -- and :class:`IncrementILC`'s otherwise. The first update
+    (no pair of trials yet) is Newton's: both are the nominal model then, and only Newton
+    iterates on the nonlinear arm.
+
+    Parameters
+    ----------
+    newton : LearningLaw
+        The Newton-type law (its update's info carries ``identification_relative_residual``).
+    increment : IncrementILC
+    rigid_residual : float
+    name : str, optional
+    """
+
+    name = "patient_ilc"
+
+    def __init__(
+        self,
+        newton: LearningLaw,
+        increment: IncrementILC,
+        rigid_residual: float = 0.2,
+        name: str | None = None,
+    ):
+        if name:
+            self.name = name
+        self.newton, self.increment = newton, increment
+        self.rigid_residual = float(rigid_residual)
+        self.n = increment.n
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Both laws see the trial; the step is the one whose model explains the patient.
+
+        Overrides :meth:`LearningLaw.update`.
+        """
+        try:
+            with np.errstate(all="ignore"):
+                rigid = self.newton.update(trial)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError, UpdateRefused):
+            rigid = None
+        rel = np.inf
+        if rigid is not None and np.all(np.isfinite(rigid.u_ff)):
+            rel = float(np.max(rigid.info.get("identification_relative_residual", [np.inf])))
+        inc = self.increment.update(trial)
+        pairs = float(inc.info["increment_pairs"][0])
+        use_rigid = rigid is not None and np.all(np.isfinite(rigid.u_ff))
+        use_rigid = use_rigid and (pairs < 1 or rel <= self.rigid_residual)
+        chosen = rigid if use_rigid else inc
+        info = dict(inc.info)
+        info["rigid_identification_residual"] = np.full(self.n, rel)
+        info["rigid_step"] = np.full(self.n, float(use_rigid))
+        return LearningUpdate(chosen.u_ff, info, controller=None)
+
+    def describe(self) -> dict:
+        """Both laws' settings and the threshold.
+
+        Overrides :meth:`LearningLaw.describe`.
+        """
+        return {
+            "name": self.name,
+            "rigid_residual": self.rigid_residual,
+            "newton": self.newton.describe(),
+            "increment": self.increment.describe(),
         }

@@ -14,7 +14,7 @@ import numpy as np
 from exo_ilc.control.assist import AssistForgetting, AssistNormOptimal, AssistOptions
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.constrained import ConstrainedNormOptimal
-from exo_ilc.control.increment_ilc import IncrementILC
+from exo_ilc.control.increment_ilc import IncrementILC, PatientILC
 from exo_ilc.control.laws import PDD2, NoLearning, PDType, PType, QFiltered
 from exo_ilc.control.lawspec import (
     REGISTRY,
@@ -304,7 +304,6 @@ register(
         _newton("newton_ilc"),
         _NEWTON_PARAMS,
         needs=("patient_model",),
-        session_default=True,
     )
 )
 register(
@@ -336,7 +335,7 @@ register(
 
 
 # --- learning an unknown patient (control/increment_ilc.py) ---
-def _increment(c: LawContext, p: dict):
+def _increment(c: LawContext, p: dict) -> tuple[IncrementILC, PDFeedback]:
     law = IncrementILC(
         c.provider("linearize", "increment_ilc"),
         c.feedback,
@@ -368,6 +367,34 @@ register(
             "cutoff": Param(0.0, lo=0.0, hi=1e4, per_joint=False),
         },
         needs=("linearize",),
+    )
+)
+
+_INCREMENT_PARAMS = dict(REGISTRY["increment_ilc"].params)
+
+
+def _patient(c: LawContext, p: dict):
+    newton, _ = _newton("patient_ilc")(c, {**p, "r": p["newton_r"]})
+    increment, _ = _increment(c, p)
+    return PatientILC(newton, increment, p["rigid_residual"]), c.feedback
+
+
+register(
+    LawSpec(
+        "patient_ilc",
+        "newton_ilc while a rigid arm explains how the trials differ, increment_ilc otherwise "
+        "(any patient: rigid, musculoskeletal, with tone)",
+        _patient,
+        {
+            **_INCREMENT_PARAMS,
+            "newton_r": Param(1e-8, hi=1e12, per_joint=False, **_POS),
+            "q": Param(1.0, hi=1e12, per_joint=False, **_POS),
+            "inner_iterations": Param(8, lo=1, hi=50, per_joint=False),
+            "inner_threshold": Param(1e-2, hi=10.0, per_joint=False, **_POS),
+            "rigid_residual": Param(0.2, hi=1e6, per_joint=False, **_POS),
+        },
+        needs=("patient_model", "linearize"),
+        session_default=True,
     )
 )
 

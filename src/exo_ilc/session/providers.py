@@ -12,11 +12,11 @@ def default_providers(session) -> dict:
 
     ``"patient_model"``: the patient's arm identified from the session's trials (the
     Newton-type laws, :class:`~exo_ilc.sim.patient_model.PatientModel`); ``"linearize"``: the
-    exoskeleton's computed torque along a trajectory with its derivatives (the increment law). A session's law is
-    built anew for every ``add`` (each command is its own process), so the model is warm-started
-    from every trial stored so far and the law's update then adds the new one. Adaptive
-    computed torque is refused: the exoskeleton's own controller holds that model, and a
-    session only hands it a feedforward.
+    exoskeleton's computed torque along a trajectory with its derivatives (the increment
+    law). A session's law is built anew for every ``add`` (each command is its own
+    process), so the model is warm-started from every trial stored so far and the law's
+    update then adds the new one. Adaptive computed torque is refused: the exoskeleton's own
+    controller holds that model, and a session only hands it a feedforward.
 
     Parameters
     ----------

@@ -32,7 +32,7 @@ import numpy as np
 
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.wrappers import TorqueGuard
-from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.errors import ExoIlcInputError, UpdateRefused
 from exo_ilc.io import read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
@@ -532,7 +532,15 @@ class Session:
     def _update(self, data: TrialData):
         """The law's next feedforward bytes from a trial, or (None, why not)."""
         ref = self.reference
-        update = self.law.update(data)
+        try:
+            with np.errstate(all="ignore"):
+                update = self.law.update(data)
+        except UpdateRefused as err:
+            return None, f"update refused: {err}"
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+            if isinstance(err, ExoIlcInputError) and "not finite" not in str(err):
+                raise
+            return None, f"update refused: a non-finite intermediate ({err})"
         u_next = np.asarray(update.u_ff, float)
         if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
             return None, "the law's update is not finite"

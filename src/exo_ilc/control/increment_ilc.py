@@ -138,36 +138,47 @@ class IncrementILC(LearningLaw):
         tuple
             ``(LTVLifted, Increment)``.
         """
+        ctrl, nominal, t_q, t_v = self._parts(trial)
+        fitted = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
+        return increment_closed_loop(fitted, ctrl.A, t_q, t_v, self.dt, nominal.A), fitted
+
+    def _step(self, trial: TrialData):
+        """The step on the fitted increment; drawn towards the prior while it blows up.
+
+        The Riccati recursion of a closed loop far from stable overflows: the estimate is
+        then blended with the prior (halving its weight, at most eight times; the prior's
+        loop is the nominal PD's, stable).
+        """
+        lifted, fitted = self.model(trial)
+        ctrl_prior = None
+        weight = 1.0
+        for _ in range(9):
+            try:
+                step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
+                if np.all(np.isfinite(step)):
+                    self.fit_weight = weight
+                    return step, fitted
+            except (np.linalg.LinAlgError, ExoIlcInputError):
+                pass
+            if ctrl_prior is None:
+                ctrl_prior = self._parts(trial)
+            ctrl, nominal, t_q, t_v = ctrl_prior
+            weight *= 0.5 if weight > 1 / 128 else 0.0
+            prior = (nominal.A, nominal.dv, nominal.dq)
+            mixed = [
+                weight * f + (1 - weight) * p0
+                for f, p0 in zip((fitted.M, fitted.C, fitted.K), prior, strict=True)
+            ]
+            inc = Increment(*mixed, fitted.pairs, fitted.residual)
+            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
+        raise UpdateRefused("the step on the patient's increment is not finite")
+
+    def _parts(self, trial: TrialData):
         kp = np.diag(np.broadcast_to(np.asarray(self.feedback.kp, float), (self.n,)))
         kv = np.diag(np.broadcast_to(np.asarray(self.feedback.kv, float), (self.n,)))
         ctrl = self.linearize(trial.q, trial.qd, trial.u)
         nominal = self.linearize(trial.q, trial.qd, trial.qdd)
-        prior = (nominal.A, nominal.dv, nominal.dq)
-        fitted = self.estimator.fit(prior)
-        t_q = ctrl.dq - ctrl.A @ kp
-        t_v = ctrl.dv - ctrl.A @ kv
-        # The trials ran, so the real closed loop is stable along them: an estimate whose
-        # frozen-time closed loop is not is drawn towards the prior (whose loop is the
-        # nominal PD's) until it is.
-        inc, weight = fitted, 1.0
-        for _ in range(8):
-            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
-            if np.abs(np.linalg.eigvals(lifted.A)).max() <= 1.0 + 1e-9:
-                break
-            weight *= 0.5
-            inc = Increment(
-                *(
-                    weight * f + (1 - weight) * p0
-                    for f, p0 in zip((fitted.M, fitted.C, fitted.K), prior, strict=True)
-                ),
-                fitted.pairs,
-                fitted.residual,
-            )
-        else:
-            inc = Increment(*prior, fitted.pairs, fitted.residual)
-            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
-        self.fit_weight = weight
-        return lifted, inc
+        return ctrl, nominal, ctrl.dq - ctrl.A @ kp, ctrl.dv - ctrl.A @ kv
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Refit the increment with this trial, relinearize along it, take the step.
@@ -193,8 +204,7 @@ class IncrementILC(LearningLaw):
         base, scale = self._observe(trial)
         with np.errstate(all="ignore"):
             try:
-                lifted, inc = self.model(trial)
-                step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
+                step, inc = self._step(trial)
             except (np.linalg.LinAlgError, ExoIlcInputError) as err:
                 raise UpdateRefused(f"the patient's increment gave no model ({err})") from None
         if not np.all(np.isfinite(step)):
@@ -238,7 +248,9 @@ class PatientILC(LearningLaw):
     ``rigid_residual`` (measured: below 0.12 for rigid arms with masses up to x2, 0.3-0.9 on
     the musculoskeletal arm) -- and :class:`IncrementILC`'s otherwise. The first update
     (no pair of trials yet) is Newton's: both are the nominal model then, and only Newton
-    iterates on the nonlinear arm.
+    iterates on the nonlinear arm. Once the rigid identification fails to explain a pair of
+    trials it is no longer consulted in this run (a session's law, rebuilt for every trial,
+    consults it again once per trial).
 
     Parameters
     ----------
@@ -263,17 +275,20 @@ class PatientILC(LearningLaw):
         self.newton, self.increment = newton, increment
         self.rigid_residual = float(rigid_residual)
         self.n = increment.n
+        self.rigid_trusted = True
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Both laws see the trial; the step is the one whose model explains the patient.
 
         Overrides :meth:`LearningLaw.update`.
         """
-        try:
-            with np.errstate(all="ignore"):
-                rigid = self.newton.update(trial)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError, UpdateRefused):
-            rigid = None
+        rigid = None
+        if self.rigid_trusted:
+            try:
+                with np.errstate(all="ignore"):
+                    rigid = self.newton.update(trial)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError, UpdateRefused):
+                rigid = None
         rel = np.inf
         if rigid is not None and np.all(np.isfinite(rigid.u_ff)):
             rel = float(np.max(rigid.info.get("identification_relative_residual", [np.inf])))
@@ -281,6 +296,8 @@ class PatientILC(LearningLaw):
         pairs = float(inc.info["increment_pairs"][0])
         use_rigid = rigid is not None and np.all(np.isfinite(rigid.u_ff))
         use_rigid = use_rigid and (pairs < 1 or rel <= self.rigid_residual)
+        if pairs >= 1 and not use_rigid:
+            self.rigid_trusted = False  # for the rest of the run: the increment's steps
         chosen = rigid if use_rigid else inc
         info = dict(inc.info)
         info["rigid_identification_residual"] = np.full(self.n, rel)

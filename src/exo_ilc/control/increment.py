@@ -69,7 +69,7 @@ def hat_basis(N: int, knots: int) -> np.ndarray:
 class Increment:
     """``M(t), C(t), K(t)`` of (I1) along a trial, and what the fit says of itself.
 
-    Attributes
+    Parameters
     ----------
     M, C, K : (N, n, n) arrays
     pairs : int

@@ -1,9 +1,8 @@
 """A clinic session: recorded trials in, the next feedforward out (:class:`Session`).
 
-The learning is the open-closed ILC of eq. (12): the exoskeleton's controller runs the inner
-computed-torque loop of eq. (9) and the PD feedback of eq. (20) within a trial; between two
-trials the session turns the recorded trial into the next feedforward ``u_ff`` with a law of
-the law registry (:mod:`exo_ilc.control.registry`).
+The open-closed ILC of eq. (12): the exoskeleton runs eq. (9) and the PD of eq. (20) within
+a trial; between trials a law of :mod:`exo_ilc.control.registry` turns the recorded trial
+into the next feedforward ``u_ff``.
 
 ``next_feedforward.csv`` holds, on the reference's grid, ``u_ff1..N`` (rad/s^2, the learned
 outer-loop input of eq. 12) and ``tau_ff1..N`` (N m, the torque it implies along the
@@ -149,7 +148,6 @@ class Session:
         session._model = model
         return session
 
-    # ------------------------------------------------------------------ creation
     @classmethod
     def open(cls, root, providers=None, wait: float = LOCK_WAIT) -> Session:
         """Open an existing session folder.
@@ -231,7 +229,6 @@ class Session:
                 shutil.rmtree(root, ignore_errors=True)  # our own half-made folder
             raise
 
-    # ------------------------------------------------------------------ the model
     @property
     def scenario(self):
         """The scenario the session's gains come from (the paper's, overridden by the config)."""
@@ -351,7 +348,6 @@ class Session:
         """
         return torque_violation(tau, self.effort_limit)
 
-    # ------------------------------------------------------------------ reading
     def _state(self):
         records = self.store.records()
         self.store.recover(self.meta, records)
@@ -438,7 +434,6 @@ class Session:
             self.root, self.law_name, self.meta, records, self._tolerance(), self.store.exclusions()
         )
 
-    # ------------------------------------------------------------------ adding
     def _trial_data(self, table, ran: Feedforward, how: list | None = None) -> TrialData:
         """A trial table on the reference grid as TrialData (u_ff = what it ran)."""
         return trial_data(
@@ -532,15 +527,13 @@ class Session:
     def _update(self, data: TrialData):
         """The law's next feedforward bytes from a trial, or (None, why not)."""
         ref = self.reference
-        try:
+        try:  # a law's failure on a non-finite intermediate refuses this update only
             with np.errstate(all="ignore"):
                 update = self.law.update(data)
-        except UpdateRefused as err:
-            return None, f"update refused: {err}"
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+        except (UpdateRefused, FloatingPointError, np.linalg.LinAlgError, ValueError) as err:
             if isinstance(err, ExoIlcInputError) and "not finite" not in str(err):
                 raise
-            return None, f"update refused: a non-finite intermediate ({err})"
+            return None, f"update refused: {err}"
         u_next = np.asarray(update.u_ff, float)
         if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
             return None, "the law's update is not finite"

@@ -346,3 +346,7 @@ def add_parser(sub) -> None:
     folder(q)
     q.add_argument("--json", action="store_true", help="machine-readable output")
     q.set_defaults(func=_cmd_check)
+
+    from exo_ilc.cli.session_tools import add_tools  # simulate, export
+
+    add_tools(cmds, folder)

@@ -92,9 +92,8 @@ class IncrementILC(LearningLaw):
         self.rho = float(rho)
         kp = float(np.mean(np.asarray(feedback.kp, float)))
         self.r = self.rho * self.dt / kp**2
-        self.estimator = IncrementEstimator(
-            self.N, self.n, self.dt, knots, prior_weight, smoothness, cutoff, forgetting
-        )
+        self._estimator_args = (knots, prior_weight, smoothness, cutoff, forgetting)
+        self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
         self._history = history
         self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
         self.scale = 1.0
@@ -190,10 +189,17 @@ class IncrementILC(LearningLaw):
         UpdateRefused
             When an intermediate is not finite (the trial is kept out of the fit).
         """
-        if trial.t.size != self.N or trial.n != self.n:
+        if trial.n != self.n:
+            raise ExoIlcInputError(f"increment_ilc: a trial of {trial.n} joints, expected {self.n}")
+        if trial.t.size != self.N and self.estimator.k == 0:
+            # the run's trials are on another grid than the context said: start on theirs
+            self.N, self.dt = trial.t.size, float(trial.t[1] - trial.t[0])
+            kp = float(np.mean(np.asarray(self.feedback.kp, float)))
+            self.r = self.rho * self.dt / kp**2
+            self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
+        elif trial.t.size != self.N:
             raise ExoIlcInputError(
-                f"increment_ilc: trial of {trial.t.size} samples x {trial.n} joints, "
-                f"expected {self.N} x {self.n}"
+                f"increment_ilc: a trial of {trial.t.size} samples, expected {self.N}"
             )
         self._replay()
         for name in ("q", "qd", "qdd", "u", "u_ff"):

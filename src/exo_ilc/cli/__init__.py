@@ -12,7 +12,7 @@ import sys
 
 from exo_ilc.cli.common import Parser
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "build_parser", "COMMANDS", "LazyHelp"]
 
 #: The commands, in the order ``exo-ilc --help`` lists them (each a module of this package).
 COMMANDS = (
@@ -34,6 +34,36 @@ _EPILOG = (
     "SIGTERM (what was done is kept, one line says what); 141 standard output closed. "
     "`exo-ilc COMMAND --help` describes each command."
 )
+
+
+class LazyHelp(str):
+    """A help text computed when argparse formats it, not when the parser is built.
+
+    ``exo-ilc --help`` and every command build the whole parser; a help naming, say, the
+    default law would otherwise import the law registry (and SciPy's signal package with it)
+    in every command.
+
+    Parameters
+    ----------
+    make : callable
+        ``make() -> str``, the text (argparse's ``%(default)s`` and the like allowed).
+    placeholder : str
+        What the string is until formatted (non-empty, so argparse lists the option).
+
+    Examples
+    --------
+    >>> LazyHelp(lambda: "default %(default)s") % {"default": 3}
+    'default 3'
+    """
+
+    def __new__(cls, make, placeholder: str = "..."):  # noqa: D102 (the class says it)
+        self = super().__new__(cls, placeholder)
+        self._make = make
+        return self
+
+    def __mod__(self, params):
+        """The text made now, formatted with ``params`` (what argparse does with a help)."""
+        return self._make() % params
 
 
 def build_parser() -> Parser:

@@ -17,6 +17,16 @@ __all__ = ["add_parser", "run", "MAX_PATIENTS"]
 
 #: Largest ``--patients``: a bound, so that a slip of the keyboard does not run for days.
 MAX_PATIENTS = 100_000
+#: The default laws as ``--help`` names them, written here so that the help does not import
+#: the law registry (tests/test_cli_startup.py checks it against
+#: :data:`exo_ilc.control.registry.DEFAULT_COHORT_LAWS`, which the command itself uses).
+HELP_DEFAULT_LAWS = (
+    "sgn_pdd2",
+    "pd_type",
+    "pdd2_linear",
+    "norm_optimal",
+    "q_filtered_inverse_model",
+)
 
 
 def add_parser(sub) -> None:
@@ -27,8 +37,6 @@ def add_parser(sub) -> None:
     sub : argparse._SubParsersAction
         The subcommands of the ``exo-ilc`` parser.
     """
-    from exo_ilc.sim.cohort import DEFAULT_LAWS
-
     p = sub.add_parser(
         "cohort",
         help="every law on every virtual patient, serially or on Dask (cohort.csv, figures)",
@@ -41,7 +49,7 @@ def add_parser(sub) -> None:
         help=f"number of virtual patients, 1 to {MAX_PATIENTS:,}",
     )
     p.add_argument("--out", required=True, help="output folder (cohort.csv, figures, tasks/)")
-    common.add_laws_option(p, ",".join(DEFAULT_LAWS))
+    common.add_laws_option(p, ",".join(HELP_DEFAULT_LAWS))
     p.add_argument("--iterations", type=int, default=30, help="trials per run, 1 to 100000 (30)")
     p.add_argument(
         "--seed", type=common.seed, default=0, help=f"cohort seed, 0 to {common.MAX_SEED} (0)"

@@ -210,8 +210,13 @@ def add_parser(sub) -> None:
     sub : argparse._SubParsersAction
         The subcommands of the ``exo-ilc`` parser.
     """
-    from exo_ilc.session import DEFAULT_LAW
+    from exo_ilc.cli import LazyHelp
     from exo_ilc.session.store import LOCK_WAIT
+
+    def default_law() -> str:
+        from exo_ilc.session import DEFAULT_LAW
+
+        return f"see `exo-ilc laws` (default {DEFAULT_LAW})"
 
     p = sub.add_parser(
         "session",
@@ -236,7 +241,7 @@ def add_parser(sub) -> None:
     q = cmds.add_parser("new", help="create a session and its first next_feedforward.csv")
     folder(q)
     q.add_argument("--reference", required=True, help="t,q1,q2,q3 CSV or OpenSim .mot/.sto")
-    q.add_argument("--law", default=None, help=f"see `exo-ilc laws` (default {DEFAULT_LAW})")
+    q.add_argument("--law", default=None, help=LazyHelp(default_law))
     common.add_config_option(q)
     q.add_argument("--urdf", default=None, help="the patient's arm (URDF)")
     q.add_argument("--body-mass", type=float, default=None, help="kg (anthropometric arm)")

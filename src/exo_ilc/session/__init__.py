@@ -16,11 +16,23 @@
 The file contract is described in ``docs/session.md``.
 """
 
-from exo_ilc.control.registry import DEFAULT_SESSION_LAW
+__all__ = ["DEFAULT_LAW"]
 
-#: The session's default law (the registry's ``session_default``): the toolkit's best for a
-#: patient whose model is uncertain. Evidence (docs/learning-the-patient.md): on the nonlinear
-#: arm with masses +20 %, lengths +20 % or both changed, Newton-type ILC on the arm identified
-#: from the trials brings every joint within 1e-3 rad by trial 3 (norm-optimal on the nominal
-#: model: trials 15-23). It needs the joint torques of each trial (``tau1..tau3``).
-DEFAULT_LAW = DEFAULT_SESSION_LAW
+
+def __getattr__(name: str):
+    """``DEFAULT_LAW``, read from the law registry on first use (PEP 562).
+
+    The session's default law (the registry's ``session_default``): the toolkit's best for
+    a patient whose model is uncertain. Evidence (docs/learning-the-patient.md): on the
+    nonlinear arm with masses +20 %, lengths +20 % or both changed, Newton-type ILC on the arm
+    identified from the trials brings every joint within 1e-3 rad by trial 3 (norm-optimal on
+    the nominal model: trials 15-23). It needs the joint torques of each trial
+    (``tau1..tau3``). Lazy, so that importing the session's store (``exo-ilc --help``) does
+    not import the laws.
+    """
+    if name == "DEFAULT_LAW":
+        from exo_ilc.control.registry import DEFAULT_SESSION_LAW
+
+        globals()[name] = DEFAULT_SESSION_LAW
+        return DEFAULT_SESSION_LAW
+    raise AttributeError(f"module 'exo_ilc.session' has no attribute {name!r}")

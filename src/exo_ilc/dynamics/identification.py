@@ -354,8 +354,10 @@ class PatientIdentifier:
                 a = aba(model, data, q, v, tau[s])
                 r[k, s] = tr.qdd[i] - a
                 if with_jacobian:
-                    Mi = minv(model, data, q)
-                    G[k, s, :, : self._pin] = Mi @ reg(model, data, q, v, a)[:, cols]
+                    # (reshaped: for one joint Pinocchio returns these as 1-D arrays)
+                    Mi = np.reshape(minv(model, data, q), (n, n))
+                    Y = np.reshape(reg(model, data, q, v, a), (n, -1))
+                    G[k, s, :, : self._pin] = Mi @ Y[:, cols]
                     if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F
                         G[k, s, :, p - nphi :] = Mi @ tr.F[s]
         if with_jacobian and self._placements:

@@ -136,6 +136,11 @@ class PatientIdentifier:
         Joint torques ``F(q, qd) phi`` beside inertia (:mod:`exo_ilc.dynamics.joint_models`)
         in the same fit (acceleration ``FD(q, qd, tau - F phi)``; the residual's parameters
         with the ridge ``joint_model.ridge``). None (default): inertia only.
+    warm_fit : bool
+        Start each :meth:`estimate` at the previous one's result (True, the default: fewer
+        solver steps along a run) or always at the prior (False: an estimate then depends on
+        the trials held only, so a process that warm-started from stored trials finds the
+        same parameters, bit for bit, as one that estimated after each of them).
     """
 
     nominal: ArmModel
@@ -152,6 +157,7 @@ class PatientIdentifier:
     start_weight: float = 1e-6
     lengths: bool = True
     joint_model: JointModel | None = None
+    warm_fit: bool = True
     _trials: list = field(default_factory=list, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
 
@@ -426,7 +432,8 @@ class PatientIdentifier:
         if not self._trials:
             raise ExoIlcInputError("identification needs at least one trial")
         w = self._weights()
-        theta0 = self._prior_theta if self._theta is None else self._theta
+        warm = self.warm_fit and self._theta is not None
+        theta0 = self._theta if warm else self._prior_theta
         acc = np.stack([tr.qdd[:: self.stride] for tr in self._trials])
         acc_scale = float(np.sqrt(np.mean(self._scaled_rows(acc, w) ** 2)))
         messages = []

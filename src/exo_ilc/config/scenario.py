@@ -75,7 +75,9 @@ def _read_toml(path: Path) -> dict:
         raise ExoIlcInputError(f"{path}: not valid TOML: {exc}") from None
 
 
-def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Scenario:
+def load_scenario(
+    path: str | Path | None = None, arm: dict | None = None, unset: dict | None = None
+) -> Scenario:
     """The paper's scenario, overridden key by key by the file at ``path`` if given.
 
     Parameters
@@ -87,6 +89,11 @@ def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Sc
         ``--joints``, named so in an error when no file is given), before the per-joint
         defaults are chosen for the arm; a relative ``urdf`` is resolved from the file's
         folder (give a command line's absolute).
+    unset : dict, optional
+        ``{(table, key): value or value(n_joints)}`` for per-joint keys that the paper gives
+        for its own arm only (``("reference", "q_final")``), used on an arm of another number
+        of joints when the file does not give them: a session reads its motion from its
+        reference file.
 
     Returns
     -------
@@ -122,6 +129,9 @@ def load_scenario(path: str | Path | None = None, arm: dict | None = None) -> Sc
     try:
         names = arm_joint_names(merged_arm, lambda name: _resolve(base_dir, name))
         defaults = tables_over_lists(adapt_defaults(base, len(names)), user, names)
+        for (table, key), value in (unset or {}).items():
+            if defaults[table][key] is None:
+                defaults[table][key] = value(len(names)) if callable(value) else value
     except ExoIlcInputError as exc:
         raise ExoIlcInputError(f"{source}: {exc}") from None
     config = merge(defaults, user)

@@ -29,7 +29,14 @@ from exo_ilc.session.formats import (
 from exo_ilc.session.ingest import SessionLimits, check_reference_limits
 from exo_ilc.session.store import FORMAT, SessionStore
 
-__all__ = ["SessionPlan", "plan_session", "write_session", "copy_urdf", "session_scenario"]
+__all__ = [
+    "SessionPlan",
+    "plan_session",
+    "write_session",
+    "copy_urdf",
+    "session_scenario",
+    "SESSION_UNSET",
+]
 
 
 #: The body mass the generated arm's effort limits are for (the paper's arm: 40, 40, 30 N m).
@@ -64,8 +71,18 @@ def session_effort_limit(plan, model) -> list[float]:
     return limits.tolist()
 
 
+#: What a session's scenario needs not give: the motion is the session's reference file (a
+#: scenario's ``reference.q_final`` is never read by a session; zeros stand in for it on an
+#: arm whose number of joints the paper's values do not fit).
+SESSION_UNSET = {("reference", "q_final"): lambda n: [0.0] * n}
+
+
 def session_scenario(config=None, urdf=None):
     """The scenario of a session: the config's (or the paper's), for the session's arm.
+
+    A session's motion is its reference file, so on an arm of any number of joints the
+    config need not give ``reference.q_final`` (:data:`SESSION_UNSET`); the feedback gains
+    and the other per-joint values it must.
 
     Parameters
     ----------
@@ -84,16 +101,16 @@ def session_scenario(config=None, urdf=None):
     from exo_ilc.config.scenario import load_scenario
 
     if urdf is None:
-        return load_scenario(config)
+        return load_scenario(config, unset=SESSION_UNSET)
     urdf = Path(urdf).resolve()
     names = arm_joint_names({"urdf": str(urdf)}, Path)
     try:
-        scenario = load_scenario(config)
+        scenario = load_scenario(config, unset=SESSION_UNSET)
     except ExoIlcInputError:  # a config written for this arm: read it for this arm
         scenario = None
     if scenario is not None and scenario.joint_names == names:
         return scenario
-    return load_scenario(config, {"urdf": str(urdf)})
+    return load_scenario(config, {"urdf": str(urdf)}, unset=SESSION_UNSET)
 
 
 def copy_urdf(src: Path, folder: Path) -> Path:

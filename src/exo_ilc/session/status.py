@@ -17,6 +17,8 @@ __all__ = [
     "FIGURE_FORMATS",
 ]
 
+#: The legend labels of a session that names no joints (the paper's arm).
+PAPER_JOINT_LABELS = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
 #: The figure formats ``status --figure`` writes, by the file's extension.
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
@@ -179,6 +181,9 @@ class SessionStatus:
         Where it came from ("initial", an update, or a fallback).
     tolerance : float
         rad (for the figure).
+    joints : tuple of str
+        The session's joints, in order (empty: ``session.json`` names none, the paper's
+        three).
     """
 
     root: Path
@@ -187,6 +192,7 @@ class SessionStatus:
     next_feedforward: str = ""
     next_source: str = ""
     tolerance: float = 1e-3
+    joints: tuple = ()
 
     @classmethod
     def from_records(
@@ -223,7 +229,22 @@ class SessionStatus:
         if latest and latest[-1]["next_feedforward"] != nxt:  # it changed what runs next
             nxt = latest[-1]["next_feedforward"]
             src = f"trial {latest[-1]['trial']} excluded: the feedforward it ran"
-        return cls(root, law, rows, nxt, src, tolerance=tolerance)
+        joints = tuple(meta.get("arm", {}).get("joints") or ())
+        return cls(root, law, rows, nxt, src, tolerance=tolerance, joints=joints)
+
+    @property
+    def n_joints(self) -> int:
+        """The number of joints (of the names, else of the first trial's errors, else 3)."""
+        if self.joints:
+            return len(self.joints)
+        return len(self.trials[0].max_abs_error) if self.trials else len(PAPER_JOINT_LABELS)
+
+    def joint_labels(self) -> tuple[str, ...]:
+        """One legend label per joint: ``q1 shoulder abduction`` ... (``qJ`` and the name)."""
+        n = self.n_joints
+        if not self.joints:
+            return PAPER_JOINT_LABELS if n == 3 else tuple(f"q{j + 1}" for j in range(n))
+        return tuple(f"q{j + 1} {name.replace('_', ' ')}" for j, name in enumerate(self.joints))
 
     @property
     def best_trial(self) -> int | None:
@@ -236,8 +257,10 @@ class SessionStatus:
     def to_json(self) -> dict:
         """The ``status --json`` document.
 
-        Its keys are ``trials`` (each with ``trial``, ``accepted``, ``max_abs_error`` ...),
-        ``next_feedforward`` and ``best_trial``.
+        Its keys are ``trials`` (each with ``trial``, ``accepted``, ``max_abs_error`` ...,
+        per-joint lists in the order of ``joints``), ``next_feedforward``, ``best_trial`` and
+        ``joints`` (the session's joint names; empty for a session that names none: the
+        paper's three).
         """
         return {
             "session": str(self.root),
@@ -246,16 +269,22 @@ class SessionStatus:
             "next_feedforward": self.next_feedforward,
             "next_source": self.next_source,
             "best_trial": self.best_trial,
+            "joints": list(self.joints),
         }
 
     def table(self) -> str:
         """The status table (Markdown)."""
-        lines = [
-            f"session {self.root} - law {self.law}",
+        n = self.n_joints
+        errors = [f"max abs e{j + 1}" for j in range(n)]
+        errors[-1] += " (rad)"
+        lines = [f"session {self.root} - law {self.law}"]
+        if self.joints:
+            names = ", ".join(f"e{j + 1} {name}" for j, name in enumerate(self.joints))
+            lines.append(f"{n} joints: {names}")
+        lines += [
             "",
-            "| trial | file | max abs e1 | max abs e2 | max abs e3 (rad) | RMS e (rad) "
-            "| peak abs tau (N m) | result |",
-            "|---|---|---|---|---|---|---|---|",
+            f"| trial | file | {' | '.join(errors)} | RMS e (rad) | peak abs tau (N m) | result |",
+            "|" + "---|" * (n + 5),
         ]
         for r in self.trials:
             rms = float(np.sqrt(np.mean(np.square(r.rms_error))))
@@ -268,7 +297,7 @@ class SessionStatus:
             result = printable_name(result).replace("|", "/")
             lines.append(f"| {r.trial} | {_cell(r.file)} | {e} | {rms:.3g} | {tau} | {result} |")
         if not self.trials:
-            lines.append("| - | (no trials yet) | | | | | | |")
+            lines.append("| - | (no trials yet) |" + " |" * (n + 3))
         lines += ["", f"next trial runs {self.next_feedforward}: {self.next_source}"]
         return "\n".join(lines)
 
@@ -282,7 +311,9 @@ class SessionStatus:
             k = np.array([r.trial for r in self.trials])
             err = np.array([r.max_abs_error for r in self.trials])
             ok = np.array([r.accepted and r.excluded is None for r in self.trials])
-            names = ("q1 shoulder abduction", "q2 shoulder flexion", "q3 elbow flexion")
+            names = self.joint_labels()
+            if len(names) != err.shape[1]:  # records of another arm: number the joints
+                names = tuple(f"q{j + 1}" for j in range(err.shape[1]))
             for j in range(err.shape[1]):
                 ax.semilogy(k, err[:, j], "-", color=f"C{j}", lw=1, label=names[j])
                 ax.semilogy(k[ok], err[ok, j], "o", color=f"C{j}", ms=4)
@@ -296,7 +327,7 @@ class SessionStatus:
         ax.set_ylabel("max |e_i| over the trial (rad)")
         ax.set_title(f"Error per trial - session {self.root.name!r}, law {self.law}")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="small")
+        ax.legend(fontsize="small", ncol=2 if self.n_joints > 4 else 1)
         return fig
 
     def save_figure(self, path: str | os.PathLike | None = None) -> Path | None:

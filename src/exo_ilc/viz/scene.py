@@ -33,10 +33,41 @@ from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import TRAJECTORIES
 
-__all__ = ["RecordingWindow", "PlaybackData", "build_playback", "Playback", "HAND_FRAME"]
+__all__ = [
+    "RecordingWindow",
+    "PlaybackData",
+    "build_playback",
+    "Playback",
+    "HAND_FRAME",
+    "hand_frame",
+]
 
 #: The URDF frame whose path is drawn.
 HAND_FRAME = "fingertip"
+
+
+def hand_frame(model) -> int | None:
+    """The frame whose path is drawn: :data:`HAND_FRAME`, else the chain's last frame.
+
+    Any URDF arm (a UR5's ``tool0``, a z1's gripper) has no ``fingertip``: the last frame
+    attached to its last moving joint is then its hand.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+
+    Returns
+    -------
+    int or None
+        The frame's index; None for a model without moving joints.
+    """
+    if model.existFrame(HAND_FRAME):
+        return model.getFrameId(HAND_FRAME)
+    last = model.njoints - 1
+    ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last and last > 0]
+    return ids[-1] if ids else None
+
+
 #: Where hidden objects wait (below the grid, out of view).
 _HIDDEN = np.array([0.0, 0.0, -50.0])
 _GHOST_RGBA = [0.55, 0.75, 0.55, 0.35]
@@ -389,9 +420,9 @@ def build_playback(data: PlaybackData, speed: float = 1.0, fps: int = 30) -> Pla
     vis["/Cameras/default"].set_transform(_translation([0.0, 0.0, -0.25]))
 
     model, pdata = arm.model, arm.model.createData()
-    if not model.existFrame(HAND_FRAME):
+    hand = hand_frame(model)
+    if hand is None:
         raise ExoIlcInputError(f"{data.urdf}: no frame {HAND_FRAME!r} to draw the hand path")
-    hand = model.getFrameId(HAND_FRAME)
 
     def hand_path(qs):
         pts = np.empty((len(qs), 3))

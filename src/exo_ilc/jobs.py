@@ -157,6 +157,7 @@ def paper_job(
     playback: bool = True,
     engine: str | None = None,
     arm: dict | None = None,
+    tol: float | None = None,
 ) -> JobOutcome:
     """Run the paper's scenario (or the one in ``config``) and write every output.
 
@@ -177,6 +178,9 @@ def paper_job(
     arm : dict, optional
         ``[arm]`` keys set before the scenario's defaults are chosen (``--urdf`` /
         ``--joints``).
+    tol : float, optional
+        ``--tol``: each plant's run stops at the first trial with every joint within this
+        (rad); it sets ``run.tolerance`` and ``run.stop_at_tolerance``.
 
     Returns
     -------
@@ -193,6 +197,9 @@ def paper_job(
     """
     started = time.perf_counter()
     scenario = load_run_scenario(config, iterations, engine, arm)
+    if tol is not None:
+        stop = {"run": {"tolerance": tol, "stop_at_tolerance": True}}
+        scenario = scenario.overridden(stop, "--tol")
     out_dir = Path(out_dir)
     folder = open_run_folder(out_dir, "paper")
     result = run_scenario(scenario, out_dir / "urdf", progress=progress)

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from exo_ilc.cli import common
+from exo_ilc.cli.paper import add_tol_option, with_tol
 
 __all__ = ["add_parser", "run", "MAX_PATIENTS"]
 
@@ -59,6 +60,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--dashboard", action="store_true", help="serve the local Dask dashboard")
     common.add_progress_option(p)
+    add_tol_option(p)
     p.set_defaults(func=run)
 
 
@@ -81,6 +83,7 @@ def run(args) -> int:
     laws = common.names(args.laws, LAWS, "--laws", default=DEFAULT_LAWS)
     scenario = load_run_scenario(args.config)
     scenario.overridden({"run": {"iterations": args.iterations}}, "--iterations")  # range
+    scenario = with_tol(scenario, args.tol)
     common.check_runner(args)
     out = Path(args.out)
     result = run_cohort(

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from exo_ilc.cli import common
+from exo_ilc.cli.paper import add_tol_option, with_tol
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = ["add_parser", "run"]
@@ -43,6 +44,7 @@ def add_parser(sub) -> None:
     common.add_runner_options(p)
     common.add_config_option(p)
     common.add_progress_option(p)
+    add_tol_option(p)
     p.set_defaults(func=run)
 
 
@@ -70,6 +72,7 @@ def run(args) -> int:
     scenario = load_run_scenario(
         args.config, args.iterations, args.engine, common.arm_override(args)
     )
+    scenario = with_tol(scenario, args.tol)
     common.check_runner(args)
     out = Path(args.out)
     folder = open_run_folder(out, "compare")

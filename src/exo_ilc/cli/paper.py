@@ -7,7 +7,7 @@ from pathlib import Path
 from exo_ilc.cli import common
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["add_parser", "add_scenario_run_options", "run"]
+__all__ = ["add_parser", "add_scenario_run_options", "add_tol_option", "with_tol", "run"]
 
 
 def add_scenario_run_options(p, out_help: str) -> None:
@@ -30,6 +30,43 @@ def add_scenario_run_options(p, out_help: str) -> None:
     common.add_arm_options(p)
 
 
+def add_tol_option(p) -> None:
+    """``--tol RAD``: stop each run at the first trial with every joint within RAD.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser (``paper``, ``compare``, ``cohort``).
+    """
+    p.add_argument(
+        "--tol",
+        type=float,
+        default=None,
+        metavar="RAD",
+        help="stop each run at the first trial with every joint within RAD (sets "
+        "run.tolerance and run.stop_at_tolerance; default: every iteration)",
+    )
+
+
+def with_tol(scenario, tol: float | None):
+    """``scenario`` with ``--tol`` applied (validated as ``run.tolerance``), or as it is.
+
+    Parameters
+    ----------
+    scenario : exo_ilc.config.scenario.Scenario
+        The loaded scenario.
+    tol : float or None
+        ``--tol``: the tolerance (rad) at which a run stops.
+
+    Returns
+    -------
+    exo_ilc.config.scenario.Scenario
+    """
+    if tol is None:
+        return scenario
+    return scenario.overridden({"run": {"tolerance": tol, "stop_at_tolerance": True}}, "--tol")
+
+
 def add_parser(sub) -> None:
     """Register ``paper`` on the ``exo-ilc`` subcommands.
 
@@ -45,6 +82,7 @@ def add_parser(sub) -> None:
         "nonlinear plant; writes summary.md, the figures, run.json and a playback.",
     )
     add_scenario_run_options(p, "output folder")
+    add_tol_option(p)
     p.set_defaults(func=run)
 
 
@@ -65,6 +103,7 @@ def run(args) -> int:
         iterations=args.iterations,
         engine=args.engine,
         arm=common.arm_override(args),
+        tol=args.tol,
     )
     print((Path(args.out) / "summary.md").read_text())
     print(f"wrote {len(outcome.files)} files to {args.out}")

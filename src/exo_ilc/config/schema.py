@@ -76,6 +76,7 @@ SCHEMA = {
         "duration": number(0.0, 3600.0, open_lo=True),
         "dt": number(0.0, 1.0, open_lo=True),
         "tolerance": number(0.0, 10.0, open_lo=True),
+        "stop_at_tolerance": boolean,
         "keep_iterations": vector(lo=1, integer=True, minlen=0),
         "plants": _plants,
         "seed": number(0, 2**63 - 1, integer=True),

@@ -18,6 +18,8 @@ Tasks are submitted with ``Client.submit`` and collected with ``as_completed``: 
 is handed to ``on_result`` (e.g. stored in a :class:`TaskStore`) as soon as it arrives, so an
 interrupted run loses only the tasks in flight and a resumed one skips what is stored. A task
 that raises is reported (its label names e.g. the patient and the law) and the others go on.
+A task that says how many trials it runs (:attr:`Task.trials`) advances the progress bar per
+trial, wherever it runs (:mod:`exo_ilc.parallel.progress`).
 A worker that dies has its tasks rerun on another worker by Dask (``distributed.scheduler.
 allowed-failures``, default 3). Ctrl-C or SIGTERM (:mod:`exo_ilc.interrupt`) cancels the
 outstanding futures, closes the client and the local cluster (no worker process is left
@@ -46,6 +48,7 @@ from tqdm import tqdm
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.interrupt import interruptible, received
 from exo_ilc.io import atomic_write_bytes
+from exo_ilc.parallel.progress import TOPIC, StepCounter, listening, report_from_worker
 
 __all__ = [
     "Task",
@@ -80,12 +83,21 @@ class Task:
         Its positional arguments (picklable plain data).
     label : str
         What a person reads in a failure report, e.g. ``"patient 3, law pd_type"``.
+    trials : int
+        The trials it runs at most (its learning loops' iterations): the progress bar counts
+        them one by one. 0: the task counts as one step.
     """
 
     key: str
     fn: Callable
     args: tuple = ()
     label: str = ""
+    trials: int = 0
+
+    @property
+    def steps(self) -> int:
+        """What the task counts for on a progress bar: its trials, or 1."""
+        return max(int(self.trials), 1)
 
     def __post_init__(self):
         if not _KEY.match(self.key):
@@ -397,7 +409,8 @@ def run_tasks(
     on_result : callable, optional
         ``on_result(task, result)`` in this process as each result arrives (store it there).
     progress : bool or str
-        A tqdm bar counting finished tasks (a string is its label).
+        A tqdm bar (a string is its label) counting finished tasks, or the trials of the
+        tasks that state them (:attr:`Task.trials`), trial by trial as they run.
     dashboard : bool
         Serve the local cluster's dashboard (on 127.0.0.1).
     keep_results : bool
@@ -427,7 +440,15 @@ def run_tasks(
     outcome = RunOutcome()
     start = time.perf_counter()
     label = progress if isinstance(progress, str) else "tasks"
-    bar = tqdm(total=len(tasks), desc=label, disable=not progress, mininterval=0.5)
+    per_trial = any(t.trials for t in tasks)
+    bar = tqdm(
+        total=sum(t.steps for t in tasks),
+        desc=label,
+        unit="trial" if per_trial else "task",
+        disable=not progress,
+        mininterval=0.5,
+    )
+    counter = StepCounter(bar, {t.key: t.steps for t in tasks})
 
     def finish(task: Task, result=None, exc: BaseException | None = None, tb: str = ""):
         """Record one finished task; True when the run must stop."""
@@ -439,7 +460,7 @@ def run_tasks(
                 on_result(task, result)
             if keep_results:
                 outcome.results[task.key] = result
-        bar.update()
+        counter.finish(task.key)
         asked = exc is None and stop_when is not None and stop_when(result)
         stop = received() is not None or asked
         outcome.interrupted = outcome.interrupted or stop
@@ -453,7 +474,8 @@ def run_tasks(
                 outcome.where = "serial"
                 for task in tasks:
                     try:
-                        result = task.fn(*task.args)
+                        with listening(counter.listener(task.key)):
+                            result = task.fn(*task.args)
                     except Exception as exc:  # reported, the others go on
                         stop = finish(task, exc=exc, tb=traceback.format_exc())
                     else:
@@ -461,7 +483,9 @@ def run_tasks(
                     if stop:
                         break
             else:
-                _run_dask(tasks, workers, scheduler, dashboard, connect_timeout, finish, outcome)
+                _run_dask(
+                    tasks, workers, scheduler, dashboard, connect_timeout, finish, outcome, counter
+                )
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: keep what arrived
         outcome.interrupted = True
     finally:
@@ -470,7 +494,9 @@ def run_tasks(
     return outcome
 
 
-def _run_dask(tasks, workers, scheduler, dashboard, connect_timeout, finish, outcome) -> None:
+def _run_dask(
+    tasks, workers, scheduler, dashboard, connect_timeout, finish, outcome, counter
+) -> None:
     from distributed import Client, as_completed
 
     cluster = None
@@ -492,8 +518,11 @@ def _run_dask(tasks, workers, scheduler, dashboard, connect_timeout, finish, out
             outcome.where = scheduler
         token = uuid.uuid4().hex[:12]  # keys unique on a shared cluster
         by_key = {}
+        if any(t.trials for t in tasks):
+            client.subscribe_topic(TOPIC, counter.on_event)
         for task in tasks:
-            fut = client.submit(task.fn, *task.args, key=f"{task.key}-{token}", pure=False)
+            call = (report_from_worker, task.key, task.fn) if task.trials else (task.fn,)
+            fut = client.submit(*call, *task.args, key=f"{task.key}-{token}", pure=False)
             by_key[fut.key] = task
             futures.append(fut)
         for fut in as_completed(futures, loop=client.loop):

@@ -114,7 +114,9 @@ def summary_markdown(
         sat = int(run.saturated_samples.sum()) if run.saturated_samples.size else 0
         if sat:
             note += f"; torque saturated at {sat} samples in all"
-        if run.stopped:
+        if run.learned:
+            note += f"; {run.stopped}"
+        elif run.stopped:
             note += f"; STOPPED EARLY: {run.stopped}"
         lines.append(note)
     lines.append("")

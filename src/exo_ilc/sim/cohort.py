@@ -205,6 +205,7 @@ def cohort_tasks(patients: Sequence[VirtualPatient], laws: Sequence[str], settin
             run_patient_law,
             (p, law, settings),
             f"patient {p.index}, law {law}",
+            trials=settings.iterations,
         )
         for p in patients
         for law in laws
@@ -329,7 +330,7 @@ def run_cohort(
         Keep the results stored in ``out`` by an earlier run with the same settings and
         compute only the missing tasks; without it, stored results are discarded first.
     progress : bool
-        A progress bar counting finished tasks.
+        A progress bar counting the trials of the tasks as they run.
     config : dict, optional
         Scenario configuration (default the paper's).
     population : Population, optional

@@ -228,6 +228,7 @@ def compare(
             run_case,
             (law, sc, iterations, seed, config, workdir, anti_windup),
             f"law {law}, scenario {sc}",
+            trials=iterations,
         )
         for sc in scenarios
         for law in laws

@@ -2,7 +2,10 @@
 
 :func:`run_learning` keeps per-iteration records (max |e_i|, RMS e_i, |se_i|, the M values,
 peak |u_i|) and the full signals of chosen iterations. A trial that diverges stops the loop;
-the records so far are kept and the reason is stated in :attr:`LearningRun.stopped`.
+the records so far are kept and the reason is stated in :attr:`LearningRun.stopped`. With
+``stop_within`` a run also stops at the first trial whose every joint is within that
+tolerance (:attr:`StopReason.LEARNED`). Every completed trial is announced to
+:func:`exo_ilc.parallel.progress.trial_done` (what advances a progress bar of many runs).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from tqdm import tqdm
 
 from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
+from exo_ilc.parallel.progress import trial_done
 from exo_ilc.reference import Reference
 from exo_ilc.sim.plant import Plant
 
@@ -34,6 +38,8 @@ class StopReason(StrEnum):
     INTERRUPTED = "interrupted"
     #: It did not start: the law needs a model of the arm that the plant cannot supply.
     NOT_RUN = "not_run"
+    #: Every joint was within the run's ``stop_within`` tolerance: learned, nothing left to do.
+    LEARNED = "learned"
 
 
 #: Per-iteration, per-joint records of a run.
@@ -145,6 +151,11 @@ class LearningRun:
         return self.stop is StopReason.INTERRUPTED
 
     @property
+    def learned(self) -> bool:
+        """Whether the run stopped because every joint was within its stop tolerance."""
+        return self.stop is StopReason.LEARNED
+
+    @property
     def iterations(self) -> int:
         """Completed iterations."""
         return len(self.records.get("max_abs_error", ()))
@@ -179,6 +190,7 @@ def run_learning(
     progress: bool | str = False,
     patient=None,
     before_trial: Callable[[int, Plant], None] | None = None,
+    stop_within: float | None = None,
 ) -> LearningRun:
     """Run K iterations of open-closed ILC.
 
@@ -213,6 +225,10 @@ def run_learning(
     before_trial : callable, optional
         ``before_trial(k, plant)`` is called before iteration k runs (a scenario hook that
         changes the plant between trials, e.g. effort limits falling with fatigue).
+    stop_within : float, optional
+        Stop after the first trial whose max |e| is within this (rad) on every joint; the run
+        says so (``stop`` :attr:`StopReason.LEARNED`, ``stopped`` "stopped at trial k: every
+        joint within ... rad") and that trial's signals are kept. Default: every iteration.
 
     Returns
     -------
@@ -220,6 +236,8 @@ def run_learning(
     """
     if not isinstance(iterations, int | np.integer) or iterations < 1:
         raise ExoIlcInputError(f"iterations must be a positive integer, got {iterations!r}")
+    if stop_within is not None and not (np.isfinite(stop_within) and stop_within > 0):
+        raise ExoIlcInputError(f"stop tolerance must be a positive number, got {stop_within!r}")
     keep = {int(k) for k in keep} | {1, int(iterations)}
     n, dt = reference.n, reference.dt
     offset = np.zeros(n) if initial_offset is None else np.asarray(initial_offset, float)
@@ -300,6 +318,7 @@ def run_learning(
                 if row["torque"] is not None:
                     run.torques[k] = row["torque"]
             history.append(row)
+            trial_done()
             if first_note and k == 1:
                 bar.set_postfix_str("", refresh=False)
             u_ff = u_next
@@ -308,6 +327,13 @@ def run_learning(
             if not row["finite_next"]:
                 run.stop = StopReason.NON_FINITE
                 run.stopped = f"iteration {k}: the law produced a non-finite feedforward"
+                break
+            if stop_within is not None and np.all(row["rows"]["max_abs_error"] <= stop_within):
+                run.stop = StopReason.LEARNED
+                run.stopped = f"stopped at trial {k}: every joint within {stop_within:g} rad"
+                run.trials[k] = row["data"]  # the last trial, kept as the last always is
+                if row["torque"] is not None:
+                    run.torques[k] = row["torque"]
                 break
     except KeyboardInterrupt:
         run.stop = StopReason.INTERRUPTED

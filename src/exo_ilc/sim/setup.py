@@ -372,8 +372,9 @@ class RunSetup:
         Returns
         -------
         LearningRun
-            A run that did not start (``stop`` is :attr:`StopReason.NOT_RUN`) when the law
-            needs a model the plant has not.
+            Stopped at the first trial with every joint within ``run.tolerance`` when the
+            scenario's ``run.stop_at_tolerance`` is true. A run that did not start (``stop``
+            is :attr:`StopReason.NOT_RUN`) when the law needs a model the plant has not.
         """
         if self.missing:
             run = LearningRun(plant=self.plant.name, law=self.law_name)
@@ -384,6 +385,7 @@ class RunSetup:
             )
             return run
         n = self.scenario.iterations if iterations is None else int(iterations)
+        stop = self.scenario.config["run"]["stop_at_tolerance"]
         return run_learning(
             self.plant,
             self.law,
@@ -392,6 +394,7 @@ class RunSetup:
             n,
             keep=keep,
             progress=progress,
+            stop_within=self.scenario.tolerance if stop else None,
             **self.options,
         )
 

@@ -87,6 +87,7 @@ def run(args) -> int:
             progress=not args.no_progress,
             config=scenario.config,
             scheduler=args.scheduler,
+            base_dir=str(scenario.base_dir.resolve()) if scenario.base_dir else None,
         )
     if not any(r.run.iterations for r in results):
         raise ExoIlcInputError("compare: no case completed an iteration")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -72,6 +73,7 @@ def run_case(
     config: dict | None = None,
     workdir: str | None = None,
     anti_windup: str | None = None,
+    base_dir: str | None = None,
 ) -> CaseResult:
     """Run one law on one robustness scenario (picklable arguments, for a worker).
 
@@ -91,12 +93,16 @@ def run_case(
         Folder to write the arms' URDF files into; by default they are built in memory.
     anti_windup : {"freeze", "project", "off"}, optional
         Override of the scenario's ``[nonlinear] anti_windup`` (acts where it saturates).
+    base_dir : str, optional
+        Folder the configuration's relative file names (reference, URDF) are resolved from:
+        the scenario file's, wherever the worker runs.
 
     Returns
     -------
     CaseResult
     """
-    base = Scenario(config) if config is not None else load_scenario()
+    folder_of_files = Path(base_dir) if base_dir else None
+    base = Scenario(config, base_dir=folder_of_files) if config is not None else load_scenario()
     scenario = case_scenario(base, scenario_name)
     folder = None if workdir is None else f"{workdir}/{scenario_name}_{law_name}"
     # The scenario's own law keeps its [law.params]; any other law runs with its defaults.
@@ -203,6 +209,7 @@ def compare(
     config: dict | None = None,
     scheduler: str | None = None,
     anti_windup: str | None = None,
+    base_dir: str | None = None,
 ) -> list[CaseResult]:
     """Run every law on every scenario, through :func:`exo_ilc.parallel.runner.run_tasks`.
 
@@ -213,6 +220,8 @@ def compare(
         all cores).
     scheduler : str, optional
         Address of an existing Dask scheduler instead (``tcp://HOST:PORT``).
+    base_dir : str, optional
+        Folder ``config``'s relative file names are resolved from (see :func:`run_case`).
 
     Returns
     -------
@@ -226,7 +235,7 @@ def compare(
         Task(
             f"{sc}.{law}",
             run_case,
-            (law, sc, iterations, seed, config, workdir, anti_windup),
+            (law, sc, iterations, seed, config, workdir, anti_windup, base_dir),
             f"law {law}, scenario {sc}",
             trials=iterations,
         )

@@ -1,38 +1,75 @@
-# exo-ilc: the two commands a new user needs are `make demo` and `make test`.
+# exo-ilc: `make demo` (the paper's scenario), `make test` (lint, tests, notebooks, doctests),
+# `make docs` (the static site in site/). Each installs what it needs into .venv, quietly: pip's
+# output goes to .venv/install.log, shown only when an install fails.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-stamp
 OUT ?= runs/paper
+DEMO_STAMP := $(VENV)/.demo-stamp
+STAMP := $(VENV)/.installed-stamp
+DOCS_STAMP := $(VENV)/.docs-stamp
+LOG := $(VENV)/install.log
+PIP := PIP_NO_INPUT=1 $(BIN)/python -m pip --disable-pip-version-check --no-color install -q
+QUIET := >$(LOG) 2>&1 || { echo "pip failed; the end of $(LOG):" >&2; tail -n 30 $(LOG) >&2; exit 1; }
+# Where make test leaves the notebooks it executed, for make docs to reuse.
+export EXO_ILC_EXECUTED_NOTEBOOKS := $(CURDIR)/build/notebooks
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test docs lint format bench clean
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,myo]'
-	touch $(STAMP)
+$(BIN)/python:
+	@echo "creating $(VENV)"
+	@$(PYTHON) -m venv $(VENV)
 
-demo: $(STAMP)
-	$(BIN)/exo-ilc paper --out $(OUT)
+# The demo needs exo-ilc and its dependencies only (no test tools, no MyoSuite).
+$(DEMO_STAMP): pyproject.toml | $(BIN)/python
+	@echo "installing exo-ilc (log: $(LOG))"
+	@$(PIP) -e . $(QUIET)
+	@touch $@
 
-LINTED := src tests benchmarks notebooks
+$(STAMP): pyproject.toml | $(BIN)/python
+	@echo "installing exo-ilc with the test and myo extras (log: $(LOG))"
+	@$(PIP) -e '.[test,myo]' $(QUIET)
+	@touch $@ $(DEMO_STAMP)
+
+$(DOCS_STAMP): pyproject.toml | $(BIN)/python
+	@echo "installing exo-ilc with the docs extra (log: $(LOG))"
+	@$(PIP) -e '.[docs]' $(QUIET)
+	@touch $@ $(DEMO_STAMP)
+
+demo: $(DEMO_STAMP)
+	@echo "running the paper's scenario into $(OUT)"
+	@$(BIN)/exo-ilc paper --out $(OUT)
+
+LINTED := src tests benchmarks notebooks tools
 
 lint: $(STAMP)
-	$(BIN)/ruff check $(LINTED)
-	$(BIN)/ruff format --check $(LINTED)
+	@echo "linting"
+	@$(BIN)/ruff check $(LINTED)
+	@$(BIN)/ruff format --check $(LINTED)
 
 format: $(STAMP)
 	$(BIN)/ruff check --fix $(LINTED)
 	$(BIN)/ruff format $(LINTED)
 
 test: lint
-	$(BIN)/python benchmarks/run.py --quick
-	$(BIN)/python -m pytest tests
-	$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
+	@echo "benchmarks, quick"
+	@$(BIN)/python benchmarks/run.py --quick
+	@echo "the test suite"
+	@$(BIN)/python -m pytest tests
+	@echo "the docstring examples"
+	@$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
+
+# The notebooks are executed for the site unless make test left executed copies newer than
+# them and than src/ (tools/docs_site.py); --strict turns a broken link into an error.
+docs: $(DOCS_STAMP)
+	@echo "assembling the site's pages (notebooks executed or reused)"
+	@$(BIN)/python tools/docs_site.py
+	@echo "building the site into site/"
+	@NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+	@$(BIN)/python tools/docs_site.py check
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache .ruff_cache
+	rm -rf $(VENV) runs site build .cache .pytest_cache .ruff_cache

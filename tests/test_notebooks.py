@@ -2,7 +2,9 @@
 
 Each notebook runs in a fresh kernel (nbclient, the ``python3`` kernel of this interpreter)
 whose working directory and ``TMPDIR`` are a temporary folder, so nothing is written into the
-repository. A cell that makes a figure carries the tag ``figure`` in its metadata; after
+repository; with ``EXO_ILC_EXECUTED_NOTEBOOKS`` set (``make test`` sets it to ``build/notebooks``)
+the executed notebook is also saved there, for the docs site to reuse (``tools/docs_site.py``).
+A cell that makes a figure carries the tag ``figure`` in its metadata; after
 execution a cell has an ``image/png`` output exactly when it carries the tag, and no output
 shows a figure only as its ``<Figure size ...>`` text (what a bare matplotlib figure gives
 when no inline backend was loaded).
@@ -10,6 +12,7 @@ when no inline backend was loaded).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import nbformat
@@ -78,3 +81,9 @@ def test_notebook_executes_and_shows_its_figures(path, tmp_path, monkeypatch):
     problems = figure_problems(nb)
     assert not problems, f"{path.name}:\n" + "\n".join(problems)
     assert sorted(p.name for p in NOTEBOOK_DIR.iterdir()) == before, "files written into notebooks/"
+    saved = os.environ.get("EXO_ILC_EXECUTED_NOTEBOOKS")
+    if saved:  # what the docs site shows: written whole, then renamed
+        Path(saved).mkdir(parents=True, exist_ok=True)
+        partial = Path(saved) / f"{path.stem}.partial"
+        nbformat.write(nb, partial)
+        partial.replace(Path(saved) / path.name)

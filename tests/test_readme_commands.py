@@ -3,7 +3,8 @@
 The copy holds the repository's files (tracked and not ignored), so the work tree stays clean.
 Its ``.venv`` is this interpreter's (its ``bin`` linked, its demo stamp newer than
 ``pyproject.toml``): ``make demo`` then only runs the paper's scenario, and ``. .venv/bin/activate``
-puts this ``exo-ilc`` on PATH; ``PYTHONPATH`` points at the copy's ``src``. ``make test`` (what
+puts this ``exo-ilc`` on PATH; ``PYTHONPATH`` points at the work tree's ``src`` (the same code
+as the copy's, with its compiled numba kernels cached). ``make test`` (what
 runs this test) and ``make docs`` (a CI step of its own) are left out. The README's ``python``
 block runs too. Slow: the blocks take a few minutes on 2 cores.
 """
@@ -61,7 +62,8 @@ def test_every_sh_block_of_the_readme_runs_as_printed(tmp_path):
     for stamp in (".demo-stamp", ".installed-stamp"):
         (venv / stamp).touch()
         os.utime(venv / stamp, (future, future))
-    env = {**os.environ, "PYTHONPATH": str(clone / "src"), "MPLBACKEND": "Agg"}
+    # The package of the work tree (the copy's is the same): its numba cache is warm.
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
     env.pop("EXO_ILC_EXECUTED_NOTEBOOKS", None)
     for block in blocks("sh"):
         lines = [ln for ln in block.splitlines() if not ln.strip().startswith(SKIPPED)]

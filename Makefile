@@ -14,7 +14,7 @@ QUIET := >$(LOG) 2>&1 || { echo "pip failed; the end of $(LOG):" >&2; tail -n 30
 # Where make test leaves the notebooks it executed, for make docs to reuse.
 export EXO_ILC_EXECUTED_NOTEBOOKS := $(CURDIR)/build/notebooks
 
-.PHONY: demo test docs lint format bench clean
+.PHONY: demo test docs lint format bench clean test-slow
 
 $(BIN)/python:
 	@echo "creating $(VENV)"
@@ -54,10 +54,14 @@ format: $(STAMP)
 test: lint
 	@echo "benchmarks, quick"
 	@$(BIN)/python benchmarks/run.py --quick
-	@echo "the test suite"
-	@$(BIN)/python -m pytest tests
+	@echo "the test suite (the slow tests: make test-slow)"
+	@$(BIN)/python -m pytest tests -m "not slow"
 	@echo "the docstring examples"
 	@$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
+
+# The tests marked slow (the README's commands run as printed, about 10 minutes on 2 cores).
+test-slow: $(STAMP)
+	@$(BIN)/python -m pytest tests -m slow
 
 # The notebooks are executed for the site unless make test left executed copies newer than
 # them and than src/ (tools/docs_site.py); --strict turns a broken link into an error.

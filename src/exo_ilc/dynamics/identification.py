@@ -17,15 +17,11 @@ both are smooth functions of time along one motion. Two trials that move differe
     r_k(t) = [qdd_k - FD_pi(x_k, tau_k)](t) - mean_j [qdd_j - FD_pi(x_j, tau_j)](t),
 
 eta cancels exactly and pi is what explains how the trials differ (a fixed-effects
-estimator). With ``disturbance="none"`` the plain residual ``qdd_k - FD_pi`` is fitted (no
-repeating disturbance assumed; one trial then suffices).
+estimator). ``disturbance="none"``: the plain residual ``qdd_k - FD_pi`` (one trial suffices).
 
-Physical consistency: every body's parameters are its log-Cholesky coordinates theta
-(Rucker & Wensing 2022; Pinocchio's ``LogCholeskyParameters``): every theta is a physical
-body (positive mass, positive-definite pseudo-inertia, hence the triangle inequalities), so
-``scipy.optimize.least_squares`` runs unconstrained. The Jacobian is analytic:
-``d FD / d pi = -A(q)^-1 Y(q, qd, FD)``, times ``d pi / d theta``
-(``LogCholeskyParameters.calculateJacobian``).
+Physical consistency: each body is its log-Cholesky coordinates theta (Rucker & Wensing 2022;
+``LogCholeskyParameters``), every theta a physical body, so ``least_squares`` is unconstrained.
+Analytic Jacobian: ``d FD / d pi = -A(q)^-1 Y(q, qd, FD)`` times ``d pi / d theta``.
 
 Prior and base parameters: residual rows are weighted against prior rows
 ``sqrt(rho) (pi - pi_prior) / s`` (s a per-body scale: mass, mass x length, mass x
@@ -137,10 +133,8 @@ class PatientIdentifier:
         in the same fit (acceleration ``FD(q, qd, tau - F phi)``; the residual's parameters
         with the ridge ``joint_model.ridge``). None (default): inertia only.
     warm_fit : bool
-        Start each :meth:`estimate` at the previous one's result (True, the default: fewer
-        solver steps along a run) or always at the prior (False: an estimate then depends on
-        the trials held only, so a process that warm-started from stored trials finds the
-        same parameters, bit for bit, as one that estimated after each of them).
+        Start each :meth:`estimate` at the previous result (True: fewer solver steps) or at
+        the prior (False: an estimate depends on the trials held only, bit for bit).
     """
 
     nominal: ArmModel
@@ -360,8 +354,7 @@ class PatientIdentifier:
                 a = aba(model, data, q, v, tau[s])
                 r[k, s] = tr.qdd[i] - a
                 if with_jacobian:
-                    # (reshaped: for one joint Pinocchio returns these as 1-D arrays)
-                    Mi = np.reshape(minv(model, data, q), (n, n))
+                    Mi = np.reshape(minv(model, data, q), (n, n))  # 1-D for one joint
                     Y = np.reshape(reg(model, data, q, v, a), (n, -1))
                     G[k, s, :, : self._pin] = Mi @ Y[:, cols]
                     if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F

@@ -17,15 +17,11 @@ both are smooth functions of time along one motion. Two trials that move differe
     r_k(t) = [qdd_k - FD_pi(x_k, tau_k)](t) - mean_j [qdd_j - FD_pi(x_j, tau_j)](t),
 
 eta cancels exactly and pi is what explains how the trials differ (a fixed-effects
-estimator). With ``disturbance="none"`` the plain residual ``qdd_k - FD_pi`` is fitted (no
-repeating disturbance assumed; one trial then suffices).
+estimator). ``disturbance="none"``: the plain residual ``qdd_k - FD_pi`` (one trial suffices).
 
-Physical consistency: every body's parameters are its log-Cholesky coordinates theta
-(Rucker & Wensing 2022; Pinocchio's ``LogCholeskyParameters``): every theta is a physical
-body (positive mass, positive-definite pseudo-inertia, hence the triangle inequalities), so
-``scipy.optimize.least_squares`` runs unconstrained. The Jacobian is analytic:
-``d FD / d pi = -A(q)^-1 Y(q, qd, FD)``, times ``d pi / d theta``
-(``LogCholeskyParameters.calculateJacobian``).
+Physical consistency: each body is its log-Cholesky coordinates theta (Rucker & Wensing 2022;
+``LogCholeskyParameters``), every theta a physical body, so ``least_squares`` is unconstrained.
+Analytic Jacobian: ``d FD / d pi = -A(q)^-1 Y(q, qd, FD)`` times ``d pi / d theta``.
 
 Prior and base parameters: residual rows are weighted against prior rows
 ``sqrt(rho) (pi - pi_prior) / s`` (s a per-body scale: mass, mass x length, mass x
@@ -136,6 +132,9 @@ class PatientIdentifier:
         Joint torques ``F(q, qd) phi`` beside inertia (:mod:`exo_ilc.dynamics.joint_models`)
         in the same fit (acceleration ``FD(q, qd, tau - F phi)``; the residual's parameters
         with the ridge ``joint_model.ridge``). None (default): inertia only.
+    warm_fit : bool
+        Start each :meth:`estimate` at the previous result (True: fewer solver steps) or at
+        the prior (False: an estimate depends on the trials held only, bit for bit).
     """
 
     nominal: ArmModel
@@ -152,6 +151,7 @@ class PatientIdentifier:
     start_weight: float = 1e-6
     lengths: bool = True
     joint_model: JointModel | None = None
+    warm_fit: bool = True
     _trials: list = field(default_factory=list, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
 
@@ -354,8 +354,9 @@ class PatientIdentifier:
                 a = aba(model, data, q, v, tau[s])
                 r[k, s] = tr.qdd[i] - a
                 if with_jacobian:
-                    Mi = minv(model, data, q)
-                    G[k, s, :, : self._pin] = Mi @ reg(model, data, q, v, a)[:, cols]
+                    Mi = np.reshape(minv(model, data, q), (n, n))  # 1-D for one joint
+                    Y = np.reshape(reg(model, data, q, v, a), (n, -1))
+                    G[k, s, :, : self._pin] = Mi @ Y[:, cols]
                     if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F
                         G[k, s, :, p - nphi :] = Mi @ tr.F[s]
         if with_jacobian and self._placements:
@@ -424,7 +425,8 @@ class PatientIdentifier:
         if not self._trials:
             raise ExoIlcInputError("identification needs at least one trial")
         w = self._weights()
-        theta0 = self._prior_theta if self._theta is None else self._theta
+        warm = self.warm_fit and self._theta is not None
+        theta0 = self._theta if warm else self._prior_theta
         acc = np.stack([tr.qdd[:: self.stride] for tr in self._trials])
         acc_scale = float(np.sqrt(np.mean(self._scaled_rows(acc, w) ** 2)))
         messages = []

@@ -1,0 +1,323 @@
+"""Learning an unknown patient: norm-optimal steps on its increment, fitted from the trials.
+
+:class:`IncrementILC` makes no assumption about the patient's structure (rigid arm, muscles,
+shoulder girdle, passive moments, tone): after every trial it refits the patient's
+*increment* -- the map from a change of motion to the change of the torque the exoskeleton
+had to apply, ``d tau = M(t) d qdd + C(t) d qd + K(t) d q`` (eq. I1 of
+:mod:`exo_ilc.control.increment`) -- from the differences between the trials so far, combines
+it with the exoskeleton's own computed-torque + PD controller (known exactly, linearized
+along the trial by the sim layer) into the lifted LTV map from a feedforward change to a
+position change (eq. I2), and takes the norm-optimal step of Amann, Owens & Rogers (1996) on
+that map,
+
+    du = argmin |e - G du|^2 + r |du|^2,    r = rho * dt / mean(Kp)^2,
+
+r scaled by the sample time (so the step does not change with the sampling) and by the inner
+loop's static gain ``1/Kp`` (so rho means the same whatever the gains). Before the first pair
+the increment is the nominal arm's own (the first step is the nominal closed loop's).
+
+A step that made the error worse (2-norm of the error over the trial, against the best trial
+so far) is not followed: the next step starts from the best trial's feedforward with half
+the scale; a step that made it better doubles the scale back towards one. Every later
+proposal differs from every earlier one, so a refused or repeated trial is never a dead end.
+
+The law never imports Pinocchio: ``linearize(q, qd, a)`` is a provider of the sim layer
+returning the controller's computed-torque map along a trajectory
+(:class:`~exo_ilc.control.torque_limits.TorqueMap` with its state derivatives).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
+from exo_ilc.control.increment import Increment, IncrementEstimator, increment_closed_loop
+from exo_ilc.control.torque_limits import TorqueMap
+from exo_ilc.errors import ExoIlcInputError, UpdateRefused
+
+__all__ = ["IncrementILC", "PatientILC"]
+
+
+class IncrementILC(LearningLaw):
+    """Norm-optimal ILC on the patient's increment estimated from the trials.
+
+    Parameters
+    ----------
+    linearize : callable
+        ``linearize(q, qd, a) -> TorqueMap``: the controller's nominal computed torque
+        ``A(q) a + n(q, qd)`` along a trajectory with its derivatives ``dq, dv`` at ``a``
+        (the sim layer's ``"linearize"`` provider).
+    feedback : PDFeedback
+        The exoskeleton's PD gains.
+    dt : float
+        Sample time (s).
+    n_samples : int
+        Samples per trial.
+    rho : float
+        Dimensionless regularisation of the step (``r = rho dt / mean(Kp)^2``).
+    knots, prior_weight, smoothness, forgetting, cutoff :
+        Of the estimator (:class:`~exo_ilc.control.increment.IncrementEstimator`).
+    history : callable, optional
+        ``history() -> list[TrialData]``: trials already run (a session's stored trials),
+        replayed into the estimator and the step scale before the first update.
+    name : str, optional
+    """
+
+    name = "increment_ilc"
+
+    def __init__(
+        self,
+        linearize: Callable[[np.ndarray, np.ndarray, np.ndarray], TorqueMap],
+        feedback: PDFeedback,
+        dt: float,
+        n_samples: int,
+        rho: float = 3e-3,
+        knots: int = 5,
+        prior_weight: float = 1e-3,
+        smoothness: float = 1e-3,
+        forgetting: float = 1.0,
+        cutoff: float | None = None,
+        history: Callable[[], list[TrialData]] | None = None,
+        name: str | None = None,
+    ):
+        if not callable(linearize):
+            raise ExoIlcInputError("increment_ilc needs the controller's linearization provider")
+        if name:
+            self.name = name
+        self.linearize, self.feedback = linearize, feedback
+        self.dt, self.N = float(dt), int(n_samples)
+        self.n = int(np.size(feedback.kp))
+        self.rho = float(rho)
+        kp = float(np.mean(np.asarray(feedback.kp, float)))
+        self.r = self.rho * self.dt / kp**2
+        self._estimator_args = (knots, prior_weight, smoothness, cutoff, forgetting)
+        self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
+        self._history = history
+        self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
+        self.scale = 1.0
+        self.fit_weight = 1.0
+        self.last_info: dict = {}
+
+    # ------------------------------------------------------------------ state
+    def _torque(self, trial: TrialData) -> np.ndarray:
+        if trial.tau is not None:
+            return trial.tau
+        return self.linearize(trial.q, trial.qd, trial.u).torque(trial.u)
+
+    def _observe(self, trial: TrialData) -> tuple[np.ndarray, float]:
+        """Add a trial to the fit and the step-scale state: (u_ff to step from, scale)."""
+        tau = self._torque(trial)
+        self.estimator.add(trial.q, trial.qd, trial.qdd, tau)
+        norm = float(np.linalg.norm(trial.e))
+        if self._best is None or norm <= self._best[0]:
+            if self._best is not None:
+                self.scale = min(1.0, 2.0 * self.scale)
+            self._best = (norm, np.array(trial.u_ff, float))
+            return trial.u_ff, self.scale
+        self.scale *= 0.5
+        return self._best[1], self.scale
+
+    def _replay(self) -> None:
+        history, self._history = self._history, None
+        for past in history() if history is not None else []:
+            self._observe(past)
+
+    # ------------------------------------------------------------------ the step
+    def model(self, trial: TrialData):
+        """The lifted LTV model (eq. I2) along ``trial`` from the current estimate.
+
+        Parameters
+        ----------
+        trial : TrialData
+
+        Returns
+        -------
+        tuple
+            ``(LTVLifted, Increment)``.
+        """
+        ctrl, nominal, t_q, t_v = self._parts(trial)
+        fitted = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
+        return increment_closed_loop(fitted, ctrl.A, t_q, t_v, self.dt, nominal.A), fitted
+
+    def _step(self, trial: TrialData):
+        """The step on the fitted increment; drawn towards the prior while it blows up.
+
+        The Riccati recursion of a closed loop far from stable overflows: the estimate is
+        then blended with the prior (halving its weight, at most eight times; the prior's
+        loop is the nominal PD's, stable).
+        """
+        lifted, fitted = self.model(trial)
+        ctrl_prior = None
+        weight = 1.0
+        for _ in range(9):
+            try:
+                step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
+                if np.all(np.isfinite(step)):
+                    self.fit_weight = weight
+                    return step, fitted
+            except (np.linalg.LinAlgError, ExoIlcInputError):
+                pass
+            if ctrl_prior is None:
+                ctrl_prior = self._parts(trial)
+            ctrl, nominal, t_q, t_v = ctrl_prior
+            weight *= 0.5 if weight > 1 / 128 else 0.0
+            prior = (nominal.A, nominal.dv, nominal.dq)
+            mixed = [
+                weight * f + (1 - weight) * p0
+                for f, p0 in zip((fitted.M, fitted.C, fitted.K), prior, strict=True)
+            ]
+            inc = Increment(*mixed, fitted.pairs, fitted.residual)
+            lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
+        raise UpdateRefused("the step on the patient's increment is not finite")
+
+    def _parts(self, trial: TrialData):
+        kp = np.diag(np.broadcast_to(np.asarray(self.feedback.kp, float), (self.n,)))
+        kv = np.diag(np.broadcast_to(np.asarray(self.feedback.kv, float), (self.n,)))
+        ctrl = self.linearize(trial.q, trial.qd, trial.u)
+        nominal = self.linearize(trial.q, trial.qd, trial.qdd)
+        return ctrl, nominal, ctrl.dq - ctrl.A @ kp, ctrl.dv - ctrl.A @ kv
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Refit the increment with this trial, relinearize along it, take the step.
+
+        Overrides :meth:`LearningLaw.update`.
+
+        Raises
+        ------
+        UpdateRefused
+            When an intermediate is not finite (the trial is kept out of the fit).
+        """
+        if trial.n != self.n:
+            raise ExoIlcInputError(f"increment_ilc: a trial of {trial.n} joints, expected {self.n}")
+        if trial.t.size != self.N and self.estimator.k == 0:
+            # the run's trials are on another grid than the context said: start on theirs
+            self.N, self.dt = trial.t.size, float(trial.t[1] - trial.t[0])
+            kp = float(np.mean(np.asarray(self.feedback.kp, float)))
+            self.r = self.rho * self.dt / kp**2
+            self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
+        elif trial.t.size != self.N:
+            raise ExoIlcInputError(
+                f"increment_ilc: a trial of {trial.t.size} samples, expected {self.N}"
+            )
+        self._replay()
+        for name in ("q", "qd", "qdd", "u", "u_ff"):
+            x = getattr(trial, name)
+            if not np.all(np.isfinite(x)):
+                k = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+                raise UpdateRefused(f"the trial's {name} is not finite at sample {k}")
+        base, scale = self._observe(trial)
+        with np.errstate(all="ignore"):
+            try:
+                step, inc = self._step(trial)
+            except (np.linalg.LinAlgError, ExoIlcInputError) as err:
+                raise UpdateRefused(f"the patient's increment gave no model ({err})") from None
+        if not np.all(np.isfinite(step)):
+            raise UpdateRefused("the step on the patient's increment is not finite")
+        u = np.asarray(base, float) + scale * step
+        n = self.n
+        info = {
+            "increment_pairs": np.full(n, float(inc.pairs)),
+            "increment_residual": np.full(n, inc.residual),
+            "step_scale": np.full(n, scale),
+            "fit_weight": np.full(n, self.fit_weight),
+            "from_best_trial": np.full(n, float(base is not trial.u_ff)),
+        }
+        self.last_info = info
+        return LearningUpdate(u, info)
+
+    def describe(self) -> dict:
+        """Name, regularisation and the estimator's settings.
+
+        Overrides :meth:`LearningLaw.describe`.
+        """
+        est = self.estimator
+        return {
+            "name": self.name,
+            "rho": self.rho,
+            "r": self.r,
+            "knots": est.knots,
+            "prior_weight": est.prior_weight,
+            "smoothness": est.smoothness,
+            "forgetting": est.forgetting,
+            "cutoff": est.cutoff,
+        }
+
+
+class PatientILC(LearningLaw):
+    """The rigid identification where it explains the patient, the increment where not.
+
+    Every trial goes to both laws. The step taken is :class:`~exo_ilc.control.newton.
+    NewtonILC`'s (the patient's arm identified as a rigid body, Gauss-Newton on it) while
+    that identification explains how the trials differ -- its relative residual at most
+    ``rigid_residual`` (measured: below 0.12 for rigid arms with masses up to x2, 0.3-0.9 on
+    the musculoskeletal arm) -- and :class:`IncrementILC`'s otherwise. The first update
+    (no pair of trials yet) is Newton's: both are the nominal model then, and only Newton
+    iterates on the nonlinear arm. Once the rigid identification fails to explain a pair of
+    trials it is no longer consulted in this run (a session's law, rebuilt for every trial,
+    consults it again once per trial).
+
+    Parameters
+    ----------
+    newton : LearningLaw
+        The Newton-type law (its update's info carries ``identification_relative_residual``).
+    increment : IncrementILC
+    rigid_residual : float
+    name : str, optional
+    """
+
+    name = "patient_ilc"
+
+    def __init__(
+        self,
+        newton: LearningLaw,
+        increment: IncrementILC,
+        rigid_residual: float = 0.2,
+        name: str | None = None,
+    ):
+        if name:
+            self.name = name
+        self.newton, self.increment = newton, increment
+        self.rigid_residual = float(rigid_residual)
+        self.n = increment.n
+        self.rigid_trusted = True
+
+    def update(self, trial: TrialData) -> LearningUpdate:
+        """Both laws see the trial; the step is the one whose model explains the patient.
+
+        Overrides :meth:`LearningLaw.update`.
+        """
+        rigid = None
+        if self.rigid_trusted:
+            try:
+                with np.errstate(all="ignore"):
+                    rigid = self.newton.update(trial)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError, UpdateRefused):
+                rigid = None
+        rel = np.inf
+        if rigid is not None and np.all(np.isfinite(rigid.u_ff)):
+            rel = float(np.max(rigid.info.get("identification_relative_residual", [np.inf])))
+        inc = self.increment.update(trial)
+        pairs = float(inc.info["increment_pairs"][0])
+        use_rigid = rigid is not None and np.all(np.isfinite(rigid.u_ff))
+        use_rigid = use_rigid and (pairs < 1 or rel <= self.rigid_residual)
+        if pairs >= 1 and not use_rigid:
+            self.rigid_trusted = False  # for the rest of the run: the increment's steps
+        chosen = rigid if use_rigid else inc
+        info = dict(inc.info)
+        info["rigid_identification_residual"] = np.full(self.n, rel)
+        info["rigid_step"] = np.full(self.n, float(use_rigid))
+        return LearningUpdate(chosen.u_ff, info, controller=None)
+
+    def describe(self) -> dict:
+        """Both laws' settings and the threshold.
+
+        Overrides :meth:`LearningLaw.describe`.
+        """
+        return {
+            "name": self.name,
+            "rigid_residual": self.rigid_residual,
+            "newton": self.newton.describe(),
+            "increment": self.increment.describe(),
+        }

@@ -12,7 +12,7 @@ import exo_ilc
 PACKAGE = Path(exo_ilc.__file__).parent
 MAX_LINES = 600
 #: Modules still over the limit, being split along their seams (this set only shrinks).
-OVER_LIMIT = {"exo_ilc.urdf"}  # 664 lines after the load-time checks of limits and masses
+OVER_LIMIT: set[str] = set()
 
 
 def _modules() -> dict[str, Path]:

@@ -63,6 +63,8 @@ import pinocchio as pin
 import scipy.linalg
 from scipy.optimize import least_squares
 
+from exo_ilc.dynamics.compiled_regressor import CompiledChain
+from exo_ilc.dynamics.fit_residuals import TrialResiduals
 from exo_ilc.dynamics.identified import Identification, unidentified_parameters
 from exo_ilc.dynamics.inertia import (
     PARAMETER_NAMES,
@@ -77,7 +79,7 @@ from exo_ilc.dynamics.trial_data import (
     most_redundant,
     zero_phase_derivatives,
 )
-from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -91,7 +93,7 @@ __all__ = [
 
 
 @dataclass
-class PatientIdentifier:
+class PatientIdentifier(TrialResiduals):
     """Identifies the patient's inertial parameters from the trials seen so far.
 
     Parameters
@@ -228,6 +230,11 @@ class PatientIdentifier:
             self._ridge[self._pin + nk :][self._part == jm.parts.index("residual")] = jm.ridge
         self.parameter_names = self.parameter_names + self.joint_names
         self.excluded = 0
+        try:
+            self._chain = CompiledChain(self._model)
+        except UnsupportedChainError:
+            self._chain = None  # e.g. a joint of two coordinates: the per-sample loop
+        self._stack_key = None
 
     def _explained(self, theta, w, acc_scale, relative, prior_relative) -> dict:
         """Share of what the prior leaves (mean square) that each part removes, measured.
@@ -341,48 +348,6 @@ class PatientIdentifier:
         pis.append(theta[self._pin :])
         jacs.append(np.eye(len(self._placements) + self._nphi))
         return np.concatenate(pis), scipy.linalg.block_diag(*jacs)
-
-    def _residuals(self, theta, with_jacobian: bool):
-        """Acceleration residuals (K, S, n) and their Jacobian wrt pi (K, S, n, p)."""
-        self._set_theta(theta)
-        model, data = self._model, self._data
-        K = len(self._trials)
-        idx = np.arange(0, self._trials[0].t.size, self.stride)
-        S, n, p = idx.size, model.nv, self._theta_size
-        r = np.empty((K, S, n))
-        G = np.empty((K, S, n, p)) if with_jacobian else None
-        aba, minv, reg = pin.aba, pin.computeMinverse, pin.computeJointTorqueRegressor
-        cols, nphi, phi = self._cols, self._nphi, self._phi
-        for k, tr in enumerate(self._trials):
-            tau = tr.tau[idx] - (tr.F @ phi if nphi else 0.0)
-            for s, i in enumerate(idx):
-                q, v = tr.q[i], tr.qd[i]
-                a = aba(model, data, q, v, tau[s])
-                r[k, s] = tr.qdd[i] - a
-                if with_jacobian:
-                    # (reshaped: for one joint Pinocchio returns these as 1-D arrays)
-                    Mi = np.reshape(minv(model, data, q), (n, n))
-                    Y = np.reshape(reg(model, data, q, v, a), (n, -1))
-                    G[k, s, :, : self._pin] = Mi @ Y[:, cols]
-                    if nphi:  # r = qdd - FD(q, v, tau - F phi): d r / d phi = A^-1 F
-                        G[k, s, :, p - nphi :] = Mi @ tr.F[s]
-        if with_jacobian and self._placements:
-            step = 1e-6
-            for c in range(len(self._placements)):
-                hi, lo = theta.copy(), theta.copy()
-                hi[self._pin + c] += step
-                lo[self._pin + c] -= step
-                rh, _ = self._residuals(hi, False)
-                rl, _ = self._residuals(lo, False)
-                G[..., self._pin + c] = (rh - rl) / (2 * step)
-            self._set_theta(theta)
-        if not (np.all(np.isfinite(r)) and (G is None or np.all(np.isfinite(G)))):
-            # An extreme trial step of the optimizer (overflowing exp): a large finite
-            # residual makes it step back.
-            r = np.where(np.isfinite(r), r, 1e10)
-            if G is not None:
-                G = np.where(np.isfinite(G), G, 0.0)
-        return r, G
 
     @property
     def _theta_size(self) -> int:

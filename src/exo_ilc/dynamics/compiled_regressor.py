@@ -99,6 +99,168 @@ def _inertia_column(out, k, e0, e1, e2, g0, g1, g2, wx, wy, wz):
     out[5, k] = e2 + (wx * g1 - wy * g0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _kinematics(b, Rpl, ppl, axis, prismatic, parent, base, S, q, qd, R, p, v, a0, J):
+    """Joint placements, body velocities, zero-qdd accelerations and ``J`` at sample b."""
+    n = S.shape[0]
+    for i in range(n):
+        x, y, z = axis[i, 0], axis[i, 1], axis[i, 2]
+        if prismatic[i]:
+            for r in range(3):
+                for c in range(3):
+                    R[i, r, c] = Rpl[i, r, c]
+                p[i, r] = ppl[i, r] + q[b, i] * (
+                    Rpl[i, r, 0] * x + Rpl[i, r, 1] * y + Rpl[i, r, 2] * z
+                )
+        else:
+            s_, c_ = np.sin(q[b, i]), np.cos(q[b, i])
+            t = 1.0 - c_
+            rj = (
+                (c_ + t * x * x, t * x * y - s_ * z, t * x * z + s_ * y),
+                (t * x * y + s_ * z, c_ + t * y * y, t * y * z - s_ * x),
+                (t * x * z - s_ * y, t * y * z + s_ * x, c_ + t * z * z),
+            )
+            for r in range(3):
+                for c in range(3):
+                    R[i, r, c] = (
+                        Rpl[i, r, 0] * rj[0][c] + Rpl[i, r, 1] * rj[1][c] + Rpl[i, r, 2] * rj[2][c]
+                    )
+                p[i, r] = ppl[i, r]
+        par = parent[i]
+        qv = qd[b, i]
+        if par >= 0:
+            _act_inv(R[i], p[i], v[par], v[i])
+            _act_inv(R[i], p[i], a0[par], a0[i])
+            for k in range(n):
+                _act_inv(R[i], p[i], J[par, k], J[i, k])
+        else:
+            for c in range(6):
+                v[i, c] = 0.0
+            _act_inv(R[i], p[i], base, a0[i])
+            for k in range(n):
+                for c in range(6):
+                    J[i, k, c] = 0.0
+        for c in range(6):
+            v[i, c] += qv * S[i, c]
+        # a0 += v x (S qd)
+        ml0, ml1, ml2 = qv * S[i, 0], qv * S[i, 1], qv * S[i, 2]
+        ma0, ma1, ma2 = qv * S[i, 3], qv * S[i, 4], qv * S[i, 5]
+        vl0, vl1, vl2, w0, w1, w2 = v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
+        a0[i, 0] += w1 * ml2 - w2 * ml1 + vl1 * ma2 - vl2 * ma1
+        a0[i, 1] += w2 * ml0 - w0 * ml2 + vl2 * ma0 - vl0 * ma2
+        a0[i, 2] += w0 * ml1 - w1 * ml0 + vl0 * ma1 - vl1 * ma0
+        a0[i, 3] += w1 * ma2 - w2 * ma1
+        a0[i, 4] += w2 * ma0 - w0 * ma2
+        a0[i, 5] += w0 * ma1 - w1 * ma0
+        for c in range(6):
+            J[i, i, c] = S[i, c]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _mass_and_bias(b, inertia, S, parent, R, p, v, a0, J, tau, A, f, rhs, w6, Iw):
+    """``A = sum J^T I J`` (lower triangle) and ``rhs = tau - h`` at sample b."""
+    n = S.shape[0]
+    # A = sum_i J_i^T I_i J_i ; f_i = I_i a0_i + v_i x* (I_i v_i)
+    for k in range(n):
+        for m in range(n):
+            A[k, m] = 0.0
+    for i in range(n):
+        I6 = inertia[i]
+        for m in range(n):
+            for r in range(6):
+                acc = 0.0
+                for c in range(6):
+                    acc += I6[r, c] * J[i, m, c]
+                w6[r] = acc
+            for k in range(m, n):
+                acc = 0.0
+                for r in range(6):
+                    acc += J[i, k, r] * w6[r]
+                A[k, m] += acc
+        for r in range(6):
+            acc = 0.0
+            acc2 = 0.0
+            for c in range(6):
+                acc += I6[r, c] * a0[i, c]
+                acc2 += I6[r, c] * v[i, c]
+            f[i, r] = acc
+            Iw[r] = acc2
+        vl0, vl1, vl2, w0, w1, w2 = v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
+        f[i, 0] += w1 * Iw[2] - w2 * Iw[1]
+        f[i, 1] += w2 * Iw[0] - w0 * Iw[2]
+        f[i, 2] += w0 * Iw[1] - w1 * Iw[0]
+        f[i, 3] += w1 * Iw[5] - w2 * Iw[4] + vl1 * Iw[2] - vl2 * Iw[1]
+        f[i, 4] += w2 * Iw[3] - w0 * Iw[5] + vl2 * Iw[0] - vl0 * Iw[2]
+        f[i, 5] += w0 * Iw[4] - w1 * Iw[3] + vl0 * Iw[1] - vl1 * Iw[0]
+    for i in range(n - 1, -1, -1):
+        acc = 0.0
+        for c in range(6):
+            acc += S[i, c] * f[i, c]
+        rhs[i] = tau[b, i] - acc
+        if parent[i] >= 0:
+            _act_force(R[i], p[i], f[i], f[parent[i]])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cholesky(A, L):
+    """``A = L L^T`` from A's lower triangle."""
+    n = A.shape[0]
+    # Cholesky A = L L^T (lower triangle of A filled), then a = A^-1 rhs
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        d = np.sqrt(d)
+        L[j, j] = d
+        for r in range(j + 1, n):
+            e = A[r, j]
+            for k in range(j):
+                e -= L[r, k] * L[j, k]
+            L[r, j] = e / d
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _regressor(b, S, parent, R, p, v, a0, J, a, Y, w6, Phi, Fm, Fp, col):
+    """``Y(q, qd, a)`` at sample b: every body's force map carried to each joint below it."""
+    n = S.shape[0]
+    for r in range(n):
+        for c in range(10 * n):
+            Y[b, r, c] = 0.0
+    for i in range(n):
+        for c in range(6):
+            acc = a0[i, c]
+            for k in range(n):
+                acc += J[i, k, c] * a[b, k]
+            w6[c] = acc
+        _body_map(v[i], w6, Phi)
+        for r in range(6):
+            for c in range(10):
+                Fm[r, c] = Phi[r, c]
+        j = i
+        while True:
+            for c in range(10):
+                acc = 0.0
+                for r in range(6):
+                    acc += S[j, r] * Fm[r, c]
+                Y[b, j, 10 * i + c] = acc
+            par = parent[j]
+            if par < 0:
+                break
+            for c in range(10):
+                for r in range(6):
+                    col[r] = Fm[r, c]
+                    Fp[r, c] = 0.0
+                for r in range(6):
+                    w6[r] = 0.0
+                _act_force(R[j], p[j], col, w6)
+                for r in range(6):
+                    Fp[r, c] = w6[r]
+            for r in range(6):
+                for c in range(10):
+                    Fm[r, c] = Fp[r, c]
+            j = par
+
+
 @njit(cache=True, error_model="numpy")
 def _kernel(Rpl, ppl, axis, prismatic, parent, gravity, inertia, q, qd, tau, want, a, Ainv, Y):
     B, n = q.shape
@@ -125,110 +287,9 @@ def _kernel(Rpl, ppl, axis, prismatic, parent, gravity, inertia, q, qd, tau, wan
     for c in range(3):
         base[c] = -gravity[c]
     for b in range(B):
-        for i in range(n):
-            x, y, z = axis[i, 0], axis[i, 1], axis[i, 2]
-            if prismatic[i]:
-                for r in range(3):
-                    for c in range(3):
-                        R[i, r, c] = Rpl[i, r, c]
-                    p[i, r] = ppl[i, r] + q[b, i] * (
-                        Rpl[i, r, 0] * x + Rpl[i, r, 1] * y + Rpl[i, r, 2] * z
-                    )
-            else:
-                s_, c_ = np.sin(q[b, i]), np.cos(q[b, i])
-                t = 1.0 - c_
-                rj = (
-                    (c_ + t * x * x, t * x * y - s_ * z, t * x * z + s_ * y),
-                    (t * x * y + s_ * z, c_ + t * y * y, t * y * z - s_ * x),
-                    (t * x * z - s_ * y, t * y * z + s_ * x, c_ + t * z * z),
-                )
-                for r in range(3):
-                    for c in range(3):
-                        R[i, r, c] = (
-                            Rpl[i, r, 0] * rj[0][c]
-                            + Rpl[i, r, 1] * rj[1][c]
-                            + Rpl[i, r, 2] * rj[2][c]
-                        )
-                    p[i, r] = ppl[i, r]
-            par = parent[i]
-            qv = qd[b, i]
-            if par >= 0:
-                _act_inv(R[i], p[i], v[par], v[i])
-                _act_inv(R[i], p[i], a0[par], a0[i])
-                for k in range(n):
-                    _act_inv(R[i], p[i], J[par, k], J[i, k])
-            else:
-                for c in range(6):
-                    v[i, c] = 0.0
-                _act_inv(R[i], p[i], base, a0[i])
-                for k in range(n):
-                    for c in range(6):
-                        J[i, k, c] = 0.0
-            for c in range(6):
-                v[i, c] += qv * S[i, c]
-            # a0 += v x (S qd)
-            ml0, ml1, ml2 = qv * S[i, 0], qv * S[i, 1], qv * S[i, 2]
-            ma0, ma1, ma2 = qv * S[i, 3], qv * S[i, 4], qv * S[i, 5]
-            vl0, vl1, vl2, w0, w1, w2 = v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
-            a0[i, 0] += w1 * ml2 - w2 * ml1 + vl1 * ma2 - vl2 * ma1
-            a0[i, 1] += w2 * ml0 - w0 * ml2 + vl2 * ma0 - vl0 * ma2
-            a0[i, 2] += w0 * ml1 - w1 * ml0 + vl0 * ma1 - vl1 * ma0
-            a0[i, 3] += w1 * ma2 - w2 * ma1
-            a0[i, 4] += w2 * ma0 - w0 * ma2
-            a0[i, 5] += w0 * ma1 - w1 * ma0
-            for c in range(6):
-                J[i, i, c] = S[i, c]
-        # A = sum_i J_i^T I_i J_i ; f_i = I_i a0_i + v_i x* (I_i v_i)
-        for k in range(n):
-            for m in range(n):
-                A[k, m] = 0.0
-        for i in range(n):
-            I6 = inertia[i]
-            for m in range(n):
-                for r in range(6):
-                    acc = 0.0
-                    for c in range(6):
-                        acc += I6[r, c] * J[i, m, c]
-                    w6[r] = acc
-                for k in range(m, n):
-                    acc = 0.0
-                    for r in range(6):
-                        acc += J[i, k, r] * w6[r]
-                    A[k, m] += acc
-            for r in range(6):
-                acc = 0.0
-                acc2 = 0.0
-                for c in range(6):
-                    acc += I6[r, c] * a0[i, c]
-                    acc2 += I6[r, c] * v[i, c]
-                f[i, r] = acc
-                Iw[r] = acc2
-            vl0, vl1, vl2, w0, w1, w2 = v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
-            f[i, 0] += w1 * Iw[2] - w2 * Iw[1]
-            f[i, 1] += w2 * Iw[0] - w0 * Iw[2]
-            f[i, 2] += w0 * Iw[1] - w1 * Iw[0]
-            f[i, 3] += w1 * Iw[5] - w2 * Iw[4] + vl1 * Iw[2] - vl2 * Iw[1]
-            f[i, 4] += w2 * Iw[3] - w0 * Iw[5] + vl2 * Iw[0] - vl0 * Iw[2]
-            f[i, 5] += w0 * Iw[4] - w1 * Iw[3] + vl0 * Iw[1] - vl1 * Iw[0]
-        for i in range(n - 1, -1, -1):
-            acc = 0.0
-            for c in range(6):
-                acc += S[i, c] * f[i, c]
-            rhs[i] = tau[b, i] - acc
-            if parent[i] >= 0:
-                _act_force(R[i], p[i], f[i], f[parent[i]])
-        # Cholesky A = L L^T (lower triangle of A filled), then a = A^-1 rhs
-        for j in range(n):
-            d = A[j, j]
-            for k in range(j):
-                d -= L[j, k] * L[j, k]
-            d = np.sqrt(d)
-            L[j, j] = d
-            for r in range(j + 1, n):
-                e = A[r, j]
-                for k in range(j):
-                    e -= L[r, k] * L[j, k]
-                L[r, j] = e / d
+        _kinematics(b, Rpl, ppl, axis, prismatic, parent, base, S, q, qd, R, p, v, a0, J)
+        _mass_and_bias(b, inertia, S, parent, R, p, v, a0, J, tau, A, f, rhs, w6, Iw)
+        _cholesky(A, L)
         _chol_solve(L, rhs, a[b])
         if not want:
             continue
@@ -236,42 +297,7 @@ def _kernel(Rpl, ppl, axis, prismatic, parent, gravity, inertia, q, qd, tau, wan
             for r in range(n):
                 rhs[r] = 1.0 if r == j else 0.0
             _chol_solve(L, rhs, Ainv[b, :, j])
-        for r in range(n):
-            for c in range(10 * n):
-                Y[b, r, c] = 0.0
-        for i in range(n):
-            for c in range(6):
-                acc = a0[i, c]
-                for k in range(n):
-                    acc += J[i, k, c] * a[b, k]
-                w6[c] = acc
-            _body_map(v[i], w6, Phi)
-            for r in range(6):
-                for c in range(10):
-                    Fm[r, c] = Phi[r, c]
-            j = i
-            while True:
-                for c in range(10):
-                    acc = 0.0
-                    for r in range(6):
-                        acc += S[j, r] * Fm[r, c]
-                    Y[b, j, 10 * i + c] = acc
-                par = parent[j]
-                if par < 0:
-                    break
-                for c in range(10):
-                    for r in range(6):
-                        col[r] = Fm[r, c]
-                        Fp[r, c] = 0.0
-                    for r in range(6):
-                        w6[r] = 0.0
-                    _act_force(R[j], p[j], col, w6)
-                    for r in range(6):
-                        Fp[r, c] = w6[r]
-                for r in range(6):
-                    for c in range(10):
-                        Fm[r, c] = Fp[r, c]
-                j = par
+        _regressor(b, S, parent, R, p, v, a0, J, a, Y, w6, Phi, Fm, Fp, col)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -12,15 +12,27 @@ watch`` and ``session serve`` (one process, the law kept warm). Two things make 
   BLAS splits sums differently with the number of threads free, and on a loaded machine one
   thread is also the faster (an SVD of the identification's regressor took 0.6 s with two
   OpenBLAS threads on two busy cores, 5 ms with one).
+
+A new process reads only the trials the identifier will hold, not every stored one (so an
+``add`` at trial 20 reads no more than at trial 4): the identifier keeps a window of trials
+(the most redundant one dropped), and which trials it held after the session's learnable
+trials is kept in ``DIR/identification_window.json`` (through the store). When its list of
+trials is how the session's list begins, the held ones and those after it are all that is
+read; otherwise (an exclusion since, another version) every learnable trial is read, as
+before. Either way the identifier ends up holding the same trials, in the same order.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["default_providers", "SessionPatientModel", "single_threaded"]
+__all__ = ["default_providers", "SessionPatientModel", "single_threaded", "WINDOW_STATE"]
+
+#: The session-relative file that names the trials the identifier held (a cache).
+WINDOW_STATE = "identification_window.json"
 
 
 @contextlib.contextmanager
@@ -58,6 +70,45 @@ class SessionPatientModel:
         self.identifier = first.identifier
         self.last = first
 
+    @classmethod
+    def for_session(cls, make, session):
+        """Warm-started from the session's learnable trials, reading only those it needs.
+
+        Parameters
+        ----------
+        make : callable
+            ``make() -> PatientModel``.
+        session : Session
+
+        Returns
+        -------
+        SessionPatientModel
+        """
+        records = session.store.records()
+        excluded = {x["trial"] for x in session.store.exclusions()}
+        learnable = [r for r in records if r["accepted"] and r["trial"] not in excluded]
+        shas = [r["sha256"] for r in learnable]
+        probe = make()
+        key = _window_key(probe)
+        chosen = _window_state(session, key, shas)
+        if chosen is None:
+            chosen = list(range(len(shas)))
+        trials = [
+            session._trial_data(
+                session._load_trial(learnable[i]),
+                session._read_feedforward(learnable[i]["ran_feedforward"], records),
+            )
+            for i in chosen
+        ]
+        out = cls(make, trials)
+        held = [next((i for i, tr in zip(chosen, trials, strict=True) if m.tau is tr.tau), None)
+                for m in out.identifier._trials]  # fmt: skip
+        if shas and None not in held:
+            doc = {"key": key, "trials": shas, "held": held}
+            with contextlib.suppress(OSError):  # a read-only (archived) session: no cache
+                session.store.put(WINDOW_STATE, (json.dumps(doc) + "\n").encode())
+        return out
+
     def __call__(self, trial):
         """The learned model after ``trial`` (what ``PatientModel.__call__`` returns).
 
@@ -71,6 +122,28 @@ class SessionPatientModel:
         self.last = model
         with single_threaded():
             return model(trial)
+
+
+def _window_key(model) -> str:
+    """What the held trials depend on besides the trials: the identifier's settings."""
+    ident, o = model.identifier, model.options
+    parts = (ident.window, ident.stride, ident.smoothing, o.position_smoothing, 1)
+    return ",".join(str(x) for x in parts)
+
+
+def _window_state(session, key: str, shas: list) -> list | None:
+    """Indices of the learnable trials to read: the held ones and those after, or None."""
+    try:
+        doc = json.loads(session.store.path(WINDOW_STATE).read_bytes())
+        known, held = doc["trials"], doc["held"]
+        ok = doc["key"] == key and isinstance(known, list) and isinstance(held, list)
+    except (OSError, ValueError, KeyError, TypeError, ExoIlcInputError):
+        return None
+    if not (ok and known == shas[: len(known)] and held == sorted(set(held))):
+        return None
+    if not all(isinstance(i, int) and 0 <= i < len(known) for i in held):
+        return None
+    return held + list(range(len(known), len(shas)))
 
 
 def default_providers(session) -> dict:
@@ -102,6 +175,6 @@ def default_providers(session) -> dict:
         def make():
             return PatientModel(session.model, session.reference, feedback, PatientModelOptions())
 
-        return SessionPatientModel(make, session.trials())
+        return SessionPatientModel.for_session(make, session)
 
     return {"patient_model": patient_model}

@@ -4,6 +4,8 @@ Writes JSON to the file given::
 
     PYTHONPATH=src python benchmarks/session_server.py OUT.json [TRIALS [DURATION]]
 
+(TRIALS default 20, DURATION 5 s.)
+
 The exoskeleton is the paper's nonlinear arm with segment masses +20 % and eta of eq. (19)
 (as in tests/test_session_e2e.py): trials of ``DURATION`` s (default 5) at 1 kHz, logging t, q,
 qd, qdd and tau. The session runs the default law.
@@ -14,7 +16,12 @@ qd, qdd and tau. The session runs the default law.
   its own process (started and warm before the first trial);
 * ``session_cli_add_s`` (median) and ``session_cli_add_each_s``: the same trial files added to
   a second session of the same reference by ``exo-ilc session add`` in a subprocess each, in
-  the same run;
+  the same run; ``session_cli_add_trial2_s`` and ``session_cli_add_trial20_s`` (goal: both
+  <= 2.5 s, the same);
+* ``same_feedforward_as_cli``: whether the server's and the CLI's feedforwards are the same
+  files (sha256) after every trial (``same_feedforward_as_cli_each``: per trial);
+* ``startup``: ``exo-ilc --help`` and the commands' ``--help`` as ratios to
+  ``python -c "import numpy, scipy.linalg"`` in the same run (:mod:`startup`; goal <= 2);
 * ``profile``: where the time of one in-process update goes (cProfile cumulative seconds of
   the identification, the linearization and the Newton step), trial 2 of a third session.
 """
@@ -78,7 +85,7 @@ def _profile(work: Path, trials: list[Path], duration: float) -> dict:
     return out
 
 
-def main(out: str, trials: int = 5, duration: float = 5.0) -> dict:
+def main(out: str, trials: int = 20, duration: float = 5.0) -> dict:
     """Run the measurement and write the JSON.
 
     Parameters
@@ -153,14 +160,21 @@ def main(out: str, trials: int = 5, duration: float = 5.0) -> dict:
         == json.loads((cli_session.root / "records" / f"{k:06d}.json").read_text())["next_sha256"]
         for k in range(1, trials + 1)
     ]
+    sys.path.insert(0, str(Path(__file__).parent))
+    from startup import measure
+
     result = {
         "session_update_p95_s": float(np.percentile(update, 95)),
         "session_update_s": update,
         "session_update_median_s": float(np.median(update)),
         "session_cli_add_s": float(np.median(cli)),
         "session_cli_add_each_s": cli,
+        "session_cli_add_trial2_s": cli[1] if trials >= 2 else None,
+        "session_cli_add_trial20_s": cli[19] if trials >= 20 else None,
+        "session_cli_add_max_s": max(cli),
         "server_startup_s": startup,
-        "same_feedforward_as_cli": same,
+        "same_feedforward_as_cli": all(same),
+        "same_feedforward_as_cli_each": same,
         "trials": trials,
         "duration_s": duration,
         "samples": int(session.reference.t.size),
@@ -170,6 +184,8 @@ def main(out: str, trials: int = 5, duration: float = 5.0) -> dict:
         "cpus": os.cpu_count(),
         "load_average": os.getloadavg(),
         "goal_s": 1.0,
+        "goal_cli_add_s": 2.5,
+        "startup": measure(repeats=3),
     }
     Path(out).write_text(json.dumps(result, indent=1) + "\n")
     return result
@@ -188,7 +204,15 @@ if __name__ == "__main__":
         json.dumps(
             {
                 k: r[k]
-                for k in ("session_update_p95_s", "session_cli_add_s", "profile", "load_average")
+                for k in (
+                    "session_update_p95_s",
+                    "session_cli_add_s",
+                    "session_cli_add_trial2_s",
+                    "session_cli_add_trial20_s",
+                    "same_feedforward_as_cli",
+                    "profile",
+                    "load_average",
+                )
             },
             indent=1,
         )

@@ -54,6 +54,13 @@ class SessionPatientModel:
     trials : iterable of TrialData
         The session's stored trials the law learns from, oldest first (warm start).
 
+    Attributes
+    ----------
+    identifier : PatientIdentifier
+        The trials held (up to its window), kept from call to call.
+    last : PatientModel
+        The model of the latest call (its ``history``, ``accepted`` ...), for inspection.
+
     Notes
     -----
     The identifier (the trials held, up to its window) is kept from call to call; the model

@@ -158,7 +158,9 @@ def default_providers(session) -> dict:
 
     ``"patient_model"``: the patient's arm identified from the session's trials (the
     Newton-type laws, :class:`~exo_ilc.sim.patient_model.PatientModel` inside a
-    :class:`SessionPatientModel`), warm-started from every trial stored so far; the law's
+    :class:`SessionPatientModel`), warm-started from every trial stored so far; ``"linearize"``:
+    the exoskeleton's computed torque along a trajectory with its derivatives (the increment
+    law); the law's
     update then adds the new one. Adaptive computed torque is refused: the exoskeleton's own
     controller holds that model, and a session only hands it a feedforward.
 
@@ -184,4 +186,6 @@ def default_providers(session) -> dict:
 
         return SessionPatientModel.for_session(make, session)
 
-    return {"patient_model": patient_model}
+    from exo_ilc.sim.torque_map import linearize_provider
+
+    return {"patient_model": patient_model, "linearize": linearize_provider(session.model)}

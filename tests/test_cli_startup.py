@@ -52,7 +52,8 @@ def test_help_of_exo_ilc_and_of_every_command_imports_nothing_heavy():
     from exo_ilc.cli import COMMANDS
 
     argvs = [["--help"]] + [[c, "--help"] for c in COMMANDS]
-    # (``session new --help`` names the default law: it reads the registry, as it should)
+    # (``session new --help`` names the default law, ``session simulate --help`` the
+    # scenarios' mismatches: they read the registry and the scenarios, as they should)
     argvs += [["session", c, "--help"] for c in ("add", "status", "watch", "serve", "report")]
     assert _imported_by(argvs) == []
 
@@ -68,6 +69,10 @@ def test_help_names_the_defaults_the_commands_use(capsys):
     assert f"(default {DEFAULT_LAW})" in " ".join(capsys.readouterr().out.split())
     assert main(["cohort", "--help"]) == 0
     assert ",".join(DEFAULT_COHORT_LAWS) in "".join(capsys.readouterr().out.split())
+    from exo_ilc.session.simulate import RIGID_MISMATCHES
+
+    assert main(["session", "simulate", "--help"]) == 0
+    assert ", ".join(RIGID_MISMATCHES) in " ".join(capsys.readouterr().out.split())
 
 
 def test_lazy_help_is_formatted_only_when_shown():

@@ -51,7 +51,7 @@ def test_session_add_on_a_one_joint_arm_learns_with_newton_ilc(one_joint):
     ref = scenario.reference()
     (d / "ref.csv").write_bytes(csv_bytes(["t", "q1"], np.column_stack([ref.t, ref.q])))
     assert main(["session", "new", str(d / "S"), "--reference", str(d / "ref.csv"),
-                 "--config", str(d / "one.toml")]) == 0  # fmt: skip
+                 "--config", str(d / "one.toml"), "--law", "newton_ilc"]) == 0  # fmt: skip
     plant = build_plant(scenario, "nonlinear", build_arms(scenario))
     errors = []
     for k in range(1, 4):

@@ -60,7 +60,16 @@ def add_tools(cmds, folder) -> None:
     folder : callable
         Adds the session folder argument and ``--wait`` to a parser.
     """
-    from exo_ilc.session.simulate import MYO_PATIENTS, RIGID_MISMATCHES
+    from exo_ilc.cli import LazyHelp
+
+    def mismatches() -> str:  # the scenarios' names: read when the help is shown
+        from exo_ilc.session.simulate import MYO_PATIENTS, RIGID_MISMATCHES
+
+        return (
+            f"rigid: one of {', '.join(RIGID_MISMATCHES)} (default: the session "
+            f"scenario's own, the paper's masses +20 %% and eta); myo: one of "
+            f"{', '.join(MYO_PATIENTS)} (default myo_passive)"
+        )
 
     q = cmds.add_parser(
         "simulate",
@@ -79,9 +88,7 @@ def add_tools(cmds, folder) -> None:
     q.add_argument(
         "--mismatch",
         default=None,
-        help=f"rigid: one of {', '.join(RIGID_MISMATCHES)} (default: the session "
-        f"scenario's own, the paper's masses +20 %% and eta); myo: one of "
-        f"{', '.join(MYO_PATIENTS)} (default myo_passive)",
+        help=LazyHelp(mismatches),
     )
     q.add_argument(
         "--push",

@@ -415,6 +415,23 @@ class LearningLaw(ABC):
         """Configuration for run records."""
         return {"name": self.name}
 
+    def predicted_error(self, u_ff: np.ndarray):
+        """What the law's model of the patient expects the next trial to show at ``u_ff``.
+
+        Parameters
+        ----------
+        u_ff : (N, n) array
+            A feedforward the law might propose (rad/s^2), after an :meth:`update`.
+
+        Returns
+        -------
+        tuple or None
+            ``(e, spread)``: the expected error q_d - q (N, n) and how far (rad, max over
+            samples and joints) a trial of this patient may depart from it without anything
+            unusual happening; None when the law has no model (the default).
+        """
+        return None
+
 
 class LawWrapper(LearningLaw):
     """A law around another: its name, joints and first feedforward are the inner law's.
@@ -438,3 +455,10 @@ class LawWrapper(LearningLaw):
         Overrides :meth:`LearningLaw.initial`.
         """
         return self.inner.initial(t, q_ref, qd_ref, qdd_ref)
+
+    def predicted_error(self, u_ff):
+        """The wrapped law's expectation (:meth:`LearningLaw.predicted_error`).
+
+        Overrides :meth:`LearningLaw.predicted_error`.
+        """
+        return self.inner.predicted_error(u_ff)

@@ -34,6 +34,7 @@ import numpy as np
 
 from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
 from exo_ilc.control.increment import Increment, IncrementEstimator, increment_closed_loop
+from exo_ilc.control.secant import SecantLifted, secant_pairs
 from exo_ilc.control.torque_limits import TorqueMap
 from exo_ilc.errors import ExoIlcInputError, UpdateRefused
 
@@ -81,6 +82,7 @@ class IncrementILC(LearningLaw):
         cutoff: float | None = None,
         history: Callable[[], list[TrialData]] | None = None,
         name: str | None = None,
+        secant_pairs: int = 0,
     ):
         if not callable(linearize):
             raise ExoIlcInputError("increment_ilc needs the controller's linearization provider")
@@ -95,9 +97,14 @@ class IncrementILC(LearningLaw):
         self._estimator_args = (knots, prior_weight, smoothness, cutoff, forgetting)
         self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
         self._history = history
+        self.secant_pairs = int(secant_pairs)
+        self._inputs: list[np.ndarray] = []
+        self._errors: list[np.ndarray] = []
         self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
         self.scale = 1.0
         self.fit_weight = 1.0
+        self._lifted = None
+        self._last = None
         self.last_info: dict = {}
 
     # ------------------------------------------------------------------ state
@@ -110,6 +117,10 @@ class IncrementILC(LearningLaw):
         """Add a trial to the fit and the step-scale state: (u_ff to step from, scale)."""
         tau = self._torque(trial)
         self.estimator.add(trial.q, trial.qd, trial.qdd, tau)
+        if self.secant_pairs:
+            keep = self.secant_pairs + 1
+            self._inputs = [*self._inputs[-keep + 1 :], np.array(trial.u_ff, float)]
+            self._errors = [*self._errors[-keep + 1 :], np.array(trial.e, float)]
         norm = float(np.linalg.norm(trial.e))
         if self._best is None or norm <= self._best[0]:
             if self._best is not None:
@@ -149,6 +160,10 @@ class IncrementILC(LearningLaw):
         loop is the nominal PD's, stable).
         """
         lifted, fitted = self.model(trial)
+        if self.secant_pairs and len(self._inputs) > 1:
+            U, D = secant_pairs(self._inputs, self._errors, self.secant_pairs)
+            if U:
+                lifted = SecantLifted(lifted, U, D, cg_iterations=30)
         ctrl_prior = None
         weight = 1.0
         for _ in range(9):
@@ -156,6 +171,7 @@ class IncrementILC(LearningLaw):
                 step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
                 if np.all(np.isfinite(step)):
                     self.fit_weight = weight
+                    self._lifted = lifted
                     return step, fitted
             except (np.linalg.LinAlgError, ExoIlcInputError):
                 pass
@@ -216,6 +232,7 @@ class IncrementILC(LearningLaw):
         if not np.all(np.isfinite(step)):
             raise UpdateRefused("the step on the patient's increment is not finite")
         u = np.asarray(base, float) + scale * step
+        self._last = (self._lifted, np.array(trial.e, float), np.array(trial.u_ff, float))
         n = self.n
         info = {
             "increment_pairs": np.full(n, float(inc.pairs)),
@@ -226,6 +243,21 @@ class IncrementILC(LearningLaw):
         }
         self.last_info = info
         return LearningUpdate(u, info)
+
+    def predicted_error(self, u_ff):
+        """``e - G (u_ff - u_ff_last)`` on the last lifted model; spread 75 % of the change.
+
+        Measured on the musculoskeletal arm: the increment model predicts the change of the
+        error between trials to 20-75 % (relative 2-norm). Overrides
+        :meth:`LearningLaw.predicted_error`.
+        """
+        if self._last is None:
+            return None
+        lifted, e, u_last = self._last
+        expected = e - lifted.P(np.asarray(u_ff, float) - u_last)
+        if not np.all(np.isfinite(expected)):
+            return None
+        return expected, 0.75 * float(np.abs(expected - e).max())
 
     def describe(self) -> dict:
         """Name, regularisation and the estimator's settings.
@@ -282,6 +314,8 @@ class PatientILC(LearningLaw):
         self.rigid_residual = float(rigid_residual)
         self.n = increment.n
         self.rigid_trusted = True
+        self._stepped: LearningLaw | None = None
+        self._first, self._e = True, None
 
     def update(self, trial: TrialData) -> LearningUpdate:
         """Both laws see the trial; the step is the one whose model explains the patient.
@@ -305,10 +339,26 @@ class PatientILC(LearningLaw):
         if pairs >= 1 and not use_rigid:
             self.rigid_trusted = False  # for the rest of the run: the increment's steps
         chosen = rigid if use_rigid else inc
+        self._stepped = self.newton if use_rigid else self.increment
+        self._first, self._e = pairs < 1, np.array(trial.e, float)
         info = dict(inc.info)
         info["rigid_identification_residual"] = np.full(self.n, rel)
         info["rigid_step"] = np.full(self.n, float(use_rigid))
         return LearningUpdate(chosen.u_ff, info, controller=None)
+
+    def predicted_error(self, u_ff):
+        """The expectation of the law whose step was taken (Newton's or the increment's).
+
+        Overrides :meth:`LearningLaw.predicted_error`.
+        """
+        if self._stepped is None:
+            return None
+        out = self._stepped.predicted_error(u_ff)
+        if out is None or not self._first:
+            return out
+        # after one trial both models are the nominal arm's: any departure up to the whole
+        # predicted change is normal
+        return out[0], max(out[1], float(np.abs(out[0] - self._e).max()))
 
     def describe(self) -> dict:
         """Both laws' settings and the threshold.

@@ -193,6 +193,7 @@ class NewtonILC(LearningLaw):
         self._qp: LiftedQP | None = None
         self._dt: float | None = None
         self.last_info: dict = {}
+        self.last_model: LearnedModel | None = None
 
     @property
     def constrained(self) -> bool:
@@ -336,6 +337,7 @@ class NewtonILC(LearningLaw):
         if self.constrained:
             return self._constrained_update(trial)
         model = self.model_for(trial)
+        self.last_model = model
         if model.single_step:
             step = model.lifted.norm_optimal_step(model.error, self.q, self.r)
             u = trial.u_ff + model.step_scale * step
@@ -390,6 +392,21 @@ class NewtonILC(LearningLaw):
         info["model_rollouts"] = np.full(n, float(rollouts))
         info["started_from_model_inverse"] = np.full(n, float(from_inverse))
         return LearningUpdate(u, info, controller=model.controller)
+
+    def predicted_error(self, u_ff):
+        """The last learned model's error at ``u_ff`` (a rollout on it), spread 10 %.
+
+        The spread is a tenth of the largest predicted change of the error: where the
+        identified arm explains the trials its rollouts predict them to that (measured on
+        the rigid mismatches: better than 1 %). Overrides :meth:`LearningLaw.predicted_error`.
+        """
+        model = self.last_model
+        if model is None or model.single_step:
+            return None
+        at = self._rollout(model, np.asarray(u_ff, float))
+        if at is None or not np.all(np.isfinite(at.error)):
+            return None
+        return at.error, 0.1 * float(np.abs(at.error - model.error).max())
 
     def describe(self) -> dict:
         """Name, weights ``q``/``r`` and the inner-iteration limits.

@@ -348,6 +348,7 @@ def _increment(c: LawContext, p: dict) -> tuple[IncrementILC, PDFeedback]:
         forgetting=p["forgetting"],
         cutoff=p["cutoff"] or None,
         history=c.providers.get("session_trials"),
+        secant_pairs=int(p["secant_pairs"]),
     )
     return law, c.feedback
 
@@ -365,6 +366,7 @@ register(
             "smoothness": Param(1e-3, lo=0.0, hi=1e6, per_joint=False),
             "forgetting": Param(1.0, hi=1.0, per_joint=False, **_POS),
             "cutoff": Param(0.0, lo=0.0, hi=1e4, per_joint=False),
+            "secant_pairs": Param(0, lo=0, hi=20, per_joint=False),
         },
         needs=("linearize",),
     )

@@ -31,7 +31,7 @@ import numpy as np
 
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.wrappers import TorqueGuard
-from exo_ilc.errors import ExoIlcInputError, UpdateRefused
+from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW
@@ -58,6 +58,7 @@ from exo_ilc.session.ingest import (
     trial_summary,
 )
 from exo_ilc.session.providers import default_providers
+from exo_ilc.session.safety import judge, kept_out, prediction_bytes, prediction_name, propose
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore
 from exo_ilc.sim.setup import scenario_law
@@ -451,11 +452,7 @@ class Session:
         Returns
         -------
         AddResult
-
-        Raises
-        ------
-        ExoIlcInputError
-            One line naming the file, line/sample and column; nothing in the session changed.
+            (A bad file: one-line :class:`ExoIlcInputError`, the session unchanged.)
         """
         return self.add_many([trial_path])[0]
 
@@ -525,30 +522,25 @@ class Session:
         return results
 
     def _update(self, data: TrialData):
-        """The law's next feedforward bytes from a trial, or (None, why not)."""
-        ref = self.reference
-        try:  # a law's failure on a non-finite intermediate refuses this update only
-            with np.errstate(all="ignore"):
-                update = self.law.update(data)
-        except (UpdateRefused, FloatingPointError, np.linalg.LinAlgError, ValueError) as err:
-            if isinstance(err, ExoIlcInputError) and "not finite" not in str(err):
-                raise
-            return None, f"update refused: {err}"
-        u_next = np.asarray(update.u_ff, float)
-        if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
-            return None, "the law's update is not finite"
+        """``(bytes, prediction, None)``: the update checked as a motion; or (None, None, why)."""
+        u_next, expected, note = propose(self.law, data, self.model, self.reference)
+        if u_next is None:
+            return None, None, note
         tau_next = self.tau_ff(u_next)
         bad = self.torque_violation(tau_next)
         if bad:
-            return None, f"update refused: {bad}"
-        return feedforward_bytes(ref.t, u_next, tau_next), None
+            return None, None, f"update refused: {bad}"
+        self._note = note
+        return feedforward_bytes(self.reference.t, u_next, tau_next), expected, None
 
     def _add_locked(self, item: _Incoming, records: list[dict]) -> AddResult:
         """Add one checked trial (the lock held, ``records`` current)."""
         path, table = item.path, item.table
-        for r in records:
-            if r["sha256"] == item.sha:
-                return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
+        seen = [r for r in records if r["sha256"] == item.sha]  # kept out, then the same again:
+        repeat = bool(seen) and seen[-1] is records[-1] and kept_out(seen[-1])
+        if seen and not repeat:
+            r = seen[0]
+            return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
         exclusions = self.store.exclusions()
         if self._law_seen != (len(records), len(exclusions)):
             self._law = None  # another process changed the session: rebuild from the records
@@ -560,20 +552,24 @@ class Session:
         data = self._trial_data(table, ran, how)
         k = len(records) + 1
         max_e = np.abs(data.e).max(axis=0)
-        reason = growth_verdict(kept, float(max_e.max()), self.limits)
-        new_ff = None
+        reason, departure = judge(self.store, ran_name, records, data, repeat)
+        reason = reason or growth_verdict(kept, float(max_e.max()), self.limits)
+        new_ff = expected = self._note = None
         if reason is None:
-            new_ff, reason = self._update(data)
+            new_ff, expected, reason = self._update(data)
             if new_ff is None:
                 self._law = None  # it saw a trial it must not keep
         if new_ff is not None:
-            next_name = self.store.feedforward_name(k)
-            next_source = f"the {self.law_name} update of trial {k}"
+            next_name, note = self.store.feedforward_name(k), self._note
+            next_source = f"the {self.law_name} update of trial {k}" + (f" ({note})" * bool(note))
+        elif kept_out({"reason": reason}):  # the next trial runs the same proposal again
+            next_name, next_source = ran_name, f"trial {k} kept out: the same feedforward"
         else:
             this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
             b = min([*kept, this], key=lambda r: max(r["max_abs_error"]))
             next_name = b["ran_feedforward"]
             next_source = f"fallback: the feedforward best trial {b['trial']} ran"
+        pred = None if expected is None else prediction_bytes(self.reference.t, expected)
         hashes = self.store.known_hashes(self.meta, records)
         record = {
             "trial": k,
@@ -588,12 +584,16 @@ class Session:
             "next_feedforward": next_name,
             "next_sha256": sha256_hex(new_ff) if new_ff is not None else hashes.get(next_name),
             "next_source": next_source,
+            "departure": None if math.isnan(departure) else departure,
+            "next_prediction_sha256": None if pred is None else sha256_hex(pred),
         }
         # Writes: content first (named by nothing yet), then the record (commit point),
         # then what is derived from the records.
         self.store.put_trial(item.sha, item.raw)
         if new_ff is not None:
             self.store.put(next_name, new_ff)
+            if pred is not None:
+                self.store.put(prediction_name(next_name), pred)
         self.store.write_record(k, record)
         self.store.recover(self.meta, [*records, record])
         self._law_seen = (k, len(exclusions))

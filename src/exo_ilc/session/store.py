@@ -70,7 +70,7 @@ __all__ = [
 LOCK_WAIT = 30.0
 
 #: The session's folders; each must be a real folder inside ``DIR`` (never a symbolic link).
-SUBFOLDERS = ("records", "trials", "feedforward", "arm", "inputs", "exclusions")
+SUBFOLDERS = ("records", "trials", "feedforward", "arm", "inputs", "exclusions", "predictions")
 
 _RECORD = re.compile(r"^(\d{6})\.json$")
 _EXCLUSION_KEYS = {"exclusion": int, "trial": int, "reason": str, "time": str}
@@ -378,7 +378,7 @@ class SessionStore:
         """Remove temporary files a killed command left (only while holding the lock)."""
         self.check_layout()
         removed = 0
-        kept = ("trials", "feedforward", "records", "exclusions")
+        kept = ("trials", "feedforward", "records", "exclusions", "predictions")
         for folder in (self.root, *(self.root / d for d in kept)):
             if not folder.is_dir():
                 continue

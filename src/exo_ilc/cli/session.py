@@ -191,6 +191,14 @@ def _cmd_exclude(args) -> int:
     return 0
 
 
+def _cmd_admit(args) -> int:
+    from exo_ilc.session.safety import admit
+    from exo_ilc.session.session import Session
+
+    print(admit(Session.open(args.dir, wait=args.wait), args.trial).message())
+    return 0
+
+
 def _cmd_check(args) -> int:
     from exo_ilc.session.check import check_session
 
@@ -203,7 +211,7 @@ def _cmd_check(args) -> int:
 
 
 def add_parser(sub) -> None:
-    """Register ``exo-ilc session new|add|status|watch|serve|report|exclude|check``.
+    """Register ``exo-ilc session new|add|status|watch|serve|report|exclude|admit|check``.
 
     Parameters
     ----------
@@ -220,7 +228,7 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser(
         "session",
-        help="a therapy session: new, add, status, watch, serve, report, exclude, check",
+        help="a therapy session: new, add, status, watch, serve, report, exclude, admit, check",
         description=__doc__.split("\n\n", 1)[1].replace("``", ""),
     )
     cmds = p.add_subparsers(
@@ -340,6 +348,14 @@ def add_parser(sub) -> None:
     q.add_argument("trial", type=common.integer(1, 10**6), help="trial number")
     q.add_argument("--reason", required=True, help="why, kept with the time")
     q.set_defaults(func=_cmd_exclude)
+
+    q = cmds.add_parser(
+        "admit",
+        help="learn from the last trial after all (kept out: it departed from its prediction)",
+    )
+    folder(q)
+    q.add_argument("trial", type=common.integer(1, 10**6), help="trial number (the last)")
+    q.set_defaults(func=_cmd_admit)
 
     q = cmds.add_parser(
         "check",

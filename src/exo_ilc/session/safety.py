@@ -19,6 +19,9 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 
 from exo_ilc.errors import ExoIlcInputError, UpdateRefused
@@ -36,6 +39,7 @@ __all__ = [
     "departure_verdict",
     "judge",
     "kept_out",
+    "admit",
 ]
 
 #: Most halvings of a proposal's step before the update is refused as leaving the range.
@@ -265,3 +269,41 @@ def judge(store, ran_name: str, records: list[dict], data, repeat: bool = False)
     name = prediction_name(ran_name)
     raw = store.read_checked(name, sha)
     return departure_verdict(data, read_prediction(store.path(name), raw, data.n))
+
+
+def admit(session, trial: int):
+    """Re-admit a trial kept out as departing from its prediction: learn from it after all.
+
+    The therapist's decision that the trial was the patient, not an accident. The trial's
+    stored file is added again (as the same trial repeated, see :func:`judge`): its update is
+    computed and the next feedforward written. Only the last trial can be re-admitted (the
+    next trial is still to run the feedforward it ran).
+
+    Parameters
+    ----------
+    session : Session
+    trial : int
+        Trial number (1-based).
+
+    Returns
+    -------
+    AddResult
+    """
+    records = session.records()
+    if not 1 <= trial <= len(records):
+        raise ExoIlcInputError(f"trial {trial}: the session has trials 1 to {len(records)}")
+    record = records[trial - 1]
+    if not kept_out(record):
+        raise ExoIlcInputError(
+            f"trial {trial} was not kept out as departing from its prediction "
+            f"({record.get('reason') or 'it was accepted'})"
+        )
+    if trial != len(records):
+        raise ExoIlcInputError(
+            f"trial {trial}: only the last trial ({len(records)}) can be re-admitted"
+        )
+    raw = session.store.read_checked(f"trials/{record['sha256']}.csv", record["sha256"])
+    with tempfile.TemporaryDirectory() as tmp:  # add reads trials from outside the folder
+        copy = Path(tmp) / Path(record["file"]).name
+        copy.write_bytes(raw)
+        return session.add(copy)

@@ -137,6 +137,11 @@ class TrialRow:
         What produced the feedforward issued after this trial.
     excluded : str or None
         The therapist's reason when the trial was excluded from the learning.
+    ran_feedforward : str or None
+        Session-relative feedforward the trial ran.
+    departure : float or None
+        How far (rad) its error departed from the error predicted for it (None: no
+        prediction).
     """
 
     trial: int
@@ -150,6 +155,8 @@ class TrialRow:
     torque_source: str
     next_source: str
     excluded: str | None = None
+    ran_feedforward: str | None = None
+    departure: float | None = None
 
 
 _ROW_KEYS = (
@@ -163,6 +170,8 @@ _ROW_KEYS = (
     "peak_torque",
     "torque_source",
     "next_source",
+    "ran_feedforward",
+    "departure",
 )
 
 
@@ -221,7 +230,8 @@ class SessionStatus:
         """
         why = {x["trial"]: x["reason"] for x in exclusions}
         rows = [
-            TrialRow(**{k: r[k] for k in _ROW_KEYS}, excluded=why.get(r["trial"])) for r in records
+            TrialRow(**{k: r.get(k) for k in _ROW_KEYS}, excluded=why.get(r["trial"]))
+            for r in records
         ]
         nxt = records[-1]["next_feedforward"] if records else meta["initial_feedforward"]
         src = records[-1]["next_source"] if records else "the law's initial feedforward"

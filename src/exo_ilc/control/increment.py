@@ -30,13 +30,45 @@ controller's linearization is data handed in by the sim layer.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.signal import butter, sosfiltfilt
 
 from exo_ilc.control.ltv import LTVLifted
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["IncrementEstimator", "Increment", "increment_closed_loop", "hat_basis"]
+__all__ = ["IncrementEstimator", "Increment", "increment_closed_loop", "hat_basis", "expm_batched"]
+
+
+def expm_batched(Z: np.ndarray) -> np.ndarray:
+    """The matrix exponential of every matrix of a stack (scaling and squaring, Taylor 12).
+
+    ``Z`` is scaled by a power of two to a 1-norm of at most 1/2, where the Taylor series to
+    degree 12 is accurate to 1e-16 relative, then squared back. Vectorised over the stack (one
+    NumPy product per term and squaring for all matrices, where SciPy's ``expm`` loops).
+
+    Parameters
+    ----------
+    Z : (..., m, m) array
+
+    Returns
+    -------
+    (..., m, m) array
+
+    Examples
+    --------
+    >>> float(np.round(expm_batched(np.array([[[0.0, 1.0], [-1.0, 0.0]]]))[0, 0, 1], 12))
+    0.841470984808
+    """
+    Z = np.asarray(Z, float)
+    norm = float(np.abs(Z).sum(axis=-2).max()) if Z.size else 0.0
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    A = Z / 2.0**s
+    eye = np.broadcast_to(np.eye(Z.shape[-1]), Z.shape)
+    E, term = eye + A, A
+    for k in range(2, 13):
+        term = term @ A / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 def hat_basis(N: int, knots: int) -> np.ndarray:
@@ -140,6 +172,8 @@ class IncrementEstimator:
                 raise ExoIlcInputError(
                     f"increment estimator: cutoff must be in (0, {nyquist:g}) Hz, got {cutoff}"
                 )
+            from scipy.signal import butter  # only with a pre-filter (slow to import)
+
             self._sos = butter(2, cutoff / nyquist, output="sos")
         self.phi = hat_basis(self.N, self.knots)
         d = 3 * self.n
@@ -154,6 +188,8 @@ class IncrementEstimator:
     def _filtered(self, x: np.ndarray) -> np.ndarray:
         if self._sos is None or self.N <= 15:
             return x
+        from scipy.signal import sosfiltfilt
+
         return sosfiltfilt(self._sos, x, axis=0)
 
     def add(self, q, qd, qdd, tau) -> None:
@@ -298,7 +334,7 @@ def increment_closed_loop(
     Z[:, n : 2 * n, :n] = -Minv @ K
     Z[:, n : 2 * n, n : 2 * n] = -Minv @ C
     Z[:, n : 2 * n, 2 * n :] = Minv
-    E = expm(Z * dt)
+    E = expm_batched(Z * dt)
     Phi, Gamma = E[:, : 2 * n, : 2 * n], E[:, : 2 * n, 2 * n :]
     A_cl = Phi + Gamma @ np.concatenate([T_q, T_v], axis=2)
     B_cl = Gamma @ A

@@ -292,28 +292,44 @@ class PatientILC(LearningLaw):
 
     Parameters
     ----------
-    newton : LearningLaw
-        The Newton-type law (its update's info carries ``identification_relative_residual``).
+    newton : LearningLaw or callable
+        The Newton-type law (its update's info carries ``identification_relative_residual``),
+        or a function that builds it (called at the first update that needs it).
     increment : IncrementILC
     rigid_residual : float
     name : str, optional
+    memory : callable, optional
+        ``memory() -> list of dict``: the diagnostics of this law's earlier updates (a
+        session's records); one that took the increment's step after a pair of trials
+        means the rigid identification is not consulted again.
     """
+
+    @property
+    def newton(self) -> LearningLaw:
+        """The Newton-type law (built on first use)."""
+        if not isinstance(self._newton, LearningLaw):
+            self._newton = self._newton()
+        return self._newton
 
     name = "patient_ilc"
 
     def __init__(
         self,
-        newton: LearningLaw,
+        newton,
         increment: IncrementILC,
         rigid_residual: float = 0.2,
         name: str | None = None,
+        memory: Callable[[], list[dict]] | None = None,
     ):
         if name:
             self.name = name
-        self.newton, self.increment = newton, increment
+        self._newton, self.increment = newton, increment
         self.rigid_residual = float(rigid_residual)
         self.n = increment.n
         self.rigid_trusted = True
+        for past in memory() if memory is not None else []:
+            if past.get("rigid_step") == 0.0 and past.get("increment_pairs", 0.0) >= 1.0:
+                self.rigid_trusted = False  # an earlier update of this run left it behind
         self._stepped: LearningLaw | None = None
         self._first, self._e = True, None
 
@@ -368,6 +384,6 @@ class PatientILC(LearningLaw):
         return {
             "name": self.name,
             "rigid_residual": self.rigid_residual,
-            "newton": self.newton.describe(),
+            "newton": self._newton.describe() if isinstance(self._newton, LearningLaw) else {},
             "increment": self.increment.describe(),
         }

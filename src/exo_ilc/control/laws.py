@@ -22,7 +22,6 @@ The model-based laws (norm-optimal, gradient, inverse model) are in
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, filtfilt, freqz
 
 from exo_ilc.control.base import (
     LawWrapper,
@@ -311,6 +310,8 @@ class QFiltered(LinearLaw, LawWrapper):
         nyquist = 0.5 / dt
         if self.cutoff_hz >= nyquist:
             raise ExoIlcInputError(f"Q cut-off {self.cutoff_hz} Hz is above Nyquist {nyquist} Hz")
+        from scipy.signal import butter, filtfilt  # slow to import: on first use
+
         if dt not in self._ba:
             self._ba[dt] = butter(self.order, self.cutoff_hz / nyquist)
         b, a = self._ba[dt]
@@ -330,6 +331,8 @@ class QFiltered(LinearLaw, LawWrapper):
 
         Overrides :meth:`LinearLaw.symbol`.
         """
+        from scipy.signal import butter, freqz
+
         w, inner = self.inner.symbol(j, model, dt)
         b, a = butter(self.order, self.cutoff_hz / (0.5 / dt))
         _, Hf = freqz(b, a, worN=w)

@@ -25,7 +25,6 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.signal import fftconvolve, lfilter
 from scipy.sparse.linalg import splu
 
 __all__ = [
@@ -74,6 +73,20 @@ class JointAnalysis:
     def monotonic(self) -> bool:
         """||M||_2 < 1 on the finite trial: the input change shrinks every trial."""
         return bool(self.norm_gap > 0)
+
+
+def lfilter(b, a, x):
+    """``scipy.signal.lfilter`` (imported on first use: the signal package is slow to load)."""
+    from scipy.signal import lfilter as f
+
+    return f(b, a, x)
+
+
+def fftconvolve(h, x):
+    """``scipy.signal.fftconvolve`` (imported on first use)."""
+    from scipy.signal import fftconvolve as f
+
+    return f(h, x)
 
 
 @lru_cache(maxsize=64)

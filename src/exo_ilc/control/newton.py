@@ -394,11 +394,14 @@ class NewtonILC(LearningLaw):
         return LearningUpdate(u, info, controller=model.controller)
 
     def predicted_error(self, u_ff):
-        """The last learned model's error at ``u_ff`` (a rollout on it), spread 10 %.
+        """The last learned model's error at ``u_ff`` (a rollout on it) and its spread.
 
-        The spread is a tenth of the largest predicted change of the error: where the
-        identified arm explains the trials its rollouts predict them to that (measured on
-        the rigid mismatches: better than 1 %). Overrides :meth:`LearningLaw.predicted_error`.
+        The spread is a tenth of the largest predicted change of the error where an
+        identified arm explains the trials (relative residual in (0, 0.01]: measured 2e-7
+        to 7e-7 on a rigid arm with masses +20 %, whose rollouts then predict the next trial
+        to 1e-6 of a 0.4 rad change; 0.1-0.8 on the musculoskeletal arm), and the
+        whole change otherwise (the prior alone, or an arm that does not explain them).
+        Overrides :meth:`LearningLaw.predicted_error`.
         """
         model = self.last_model
         if model is None or model.single_step:
@@ -406,7 +409,10 @@ class NewtonILC(LearningLaw):
         at = self._rollout(model, np.asarray(u_ff, float))
         if at is None or not np.all(np.isfinite(at.error)):
             return None
-        return at.error, 0.1 * float(np.abs(at.error - model.error).max())
+        rel = float(np.max(model.info.get("identification_relative_residual", [np.inf])))
+        used = float(np.max(model.info.get("identification_used", [0.0])))
+        share = 0.1 if used and 0.0 < rel <= 0.01 else 1.0
+        return at.error, share * float(np.abs(at.error - model.error).max())
 
     def describe(self) -> dict:
         """Name, weights ``q``/``r`` and the inner-iteration limits.

@@ -376,9 +376,13 @@ _INCREMENT_PARAMS = dict(REGISTRY["increment_ilc"].params)
 
 
 def _patient(c: LawContext, p: dict):
-    newton, _ = _newton("patient_ilc")(c, {**p, "r": p["newton_r"]})
+    def newton():  # built when first needed (a session that left it behind never builds it)
+        return _newton("patient_ilc")(c, {**p, "r": p["newton_r"]})[0]
+
     increment, _ = _increment(c, p)
-    return PatientILC(newton, increment, p["rigid_residual"]), c.feedback
+    memory = c.providers.get("law_memory")
+    law = PatientILC(newton, increment, p["rigid_residual"], memory=memory)
+    return law, c.feedback
 
 
 register(

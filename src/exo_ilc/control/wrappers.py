@@ -22,7 +22,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from exo_ilc.control.base import (
     LawWrapper,
@@ -222,6 +221,8 @@ class Forgetting(LawWrapper):
         dt : float
             Sample period (s).
         """
+        from scipy.signal import butter, filtfilt  # slow to import: on first use
+
         if self.mode == "all":
             return u
         nyquist = 0.5 / dt

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from exo_ilc.errors import ExoIlcInputError
 
@@ -113,6 +112,8 @@ def zero_phase_derivatives(t, q, window: float = 0.05, order: int = 4):
         raise ExoIlcInputError(
             f"trial has {q.shape[0]} samples, fewer than the derivative filter's window ({w})"
         )
+    from scipy.signal import savgol_filter  # slow to import: on first use
+
     qs = savgol_filter(q, w, order, deriv=0, axis=0, mode="interp")
     qd = savgol_filter(q, w, order, deriv=1, delta=dt, axis=0, mode="interp")
     qdd = savgol_filter(q, w, order, deriv=2, delta=dt, axis=0, mode="interp")

@@ -13,8 +13,9 @@
   from its prediction by more than twice that spread and more than ``DEPARTURE_FLOOR`` rad
   (a push, a spasm, a cough: something the patient model does not do) is kept out of the
   learning, and the next trial runs the same feedforward again. The therapist can re-admit
-  it (``exo-ilc session admit``); a trial that departs the same way when repeated is the
-  patient, not an accident, and the repetition is accepted.
+  it (``exo-ilc session admit``). The trial that runs the same feedforward again is not
+  judged (a push costs one trial, and so does a trial kept out wrongly); one that repeats
+  the kept-out trial byte for byte is the patient's own and is learned from.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "motion_violation",
     "motion_excess",
     "propose",
+    "update_bytes",
     "prediction_name",
     "prediction_bytes",
     "read_prediction",
@@ -125,8 +127,9 @@ def propose(law, data, model, ref):
     Returns
     -------
     tuple
-        ``(u_next, prediction, note)``: the feedforward (None: refused, ``note`` says why),
-        the ``(e, spread)`` expected of it (or None) and a note on a shortened step.
+        ``(u_next, prediction, note, info)``: the feedforward (None: refused, ``note`` says
+        why), the ``(e, spread)`` expected of it (or None), a note on a shortened step and
+        the update's diagnostics (first value of each, as numbers).
     """
     try:  # a law's failure on a non-finite intermediate refuses this update only
         with np.errstate(all="ignore"):
@@ -134,10 +137,12 @@ def propose(law, data, model, ref):
     except (UpdateRefused, FloatingPointError, np.linalg.LinAlgError, ValueError) as err:
         if isinstance(err, ExoIlcInputError) and "not finite" not in str(err):
             raise
-        return None, None, f"update refused: {err}"
+        return None, None, f"update refused: {err}", {}
     u_next = np.asarray(update.u_ff, float)
+    info = {k: float(np.ravel(v)[0]) for k, v in (update.info or {}).items() if np.size(v)}
+    info = {k: v for k, v in info.items() if np.isfinite(v)}
     if u_next.shape != ref.q.shape or not np.all(np.isfinite(u_next)):
-        return None, None, "update refused: the law's update is not finite"
+        return None, None, "update refused: the law's update is not finite", info
     ran = np.asarray(data.u_ff, float)
     allowed = motion_excess(model, ref, data.e)[:2]
     scale, first = 1.0, None
@@ -145,14 +150,43 @@ def propose(law, data, model, ref):
         u = ran + scale * (u_next - ran) if scale < 1 else u_next
         expected = law.predicted_error(u)
         if expected is None:
-            return u, None, None
+            return u, None, None, info
         why = motion_violation(model, ref, expected[0], allowed)
         if why is None:
             note = None if scale == 1 else f"step shortened to {scale:g}: {first}"
-            return u, expected, note
+            return u, expected, note, info
         first = first or why
         scale *= 0.5
-    return None, None, f"update refused: every shortened step left the range ({first})"
+    return None, None, f"update refused: every shortened step left the range ({first})", info
+
+
+def update_bytes(session, data):
+    """The session law's update as feedforward bytes, checked as a motion and as torques.
+
+    Parameters
+    ----------
+    session : Session
+    data : TrialData
+        The trial just run.
+
+    Returns
+    -------
+    tuple
+        ``(bytes, prediction, None, info)``, or ``(None, None, why, info)`` when refused;
+        ``info`` holds the update's diagnostics and, for a shortened step, ``"note"``.
+    """
+    from exo_ilc.session.formats import feedforward_bytes
+
+    u_next, expected, note, info = propose(session.law, data, session.model, session.reference)
+    if u_next is None:
+        return None, None, note, info
+    tau_next = session.tau_ff(u_next)
+    bad = session.torque_violation(tau_next)
+    if bad:
+        return None, None, f"update refused: {bad}", info
+    if note:
+        info["note"] = note
+    return feedforward_bytes(session.reference.t, u_next, tau_next), expected, None, info
 
 
 def prediction_name(feedforward_name: str) -> str:
@@ -254,14 +288,16 @@ def judge(store, ran_name: str, records: list[dict], data, repeat: bool = False)
     data : TrialData
     repeat : bool
         The trial repeats one kept out (the same departure again: the patient's own, kept).
+        A trial that ran the feedforward of the trial kept out before it is not judged
+        either: a push costs one trial, and so does a trial kept out wrongly.
 
     Returns
     -------
     tuple
         As :func:`departure_verdict`.
     """
-    if repeat:
-        return None, float("nan")
+    if repeat or (records and kept_out(records[-1]) and records[-1]["ran_feedforward"] == ran_name):
+        return None, float("nan")  # the second trial of a kept-out feedforward is not judged
     made = [r for r in records if r["next_feedforward"] == ran_name]
     sha = made[-1].get("next_prediction_sha256") if made else None
     if sha is None:

@@ -40,7 +40,6 @@ from exo_ilc.session.formats import (
     FEEDFORWARD_COLUMNS,
     REFERENCE_COLUMNS,
     Feedforward,
-    feedforward_bytes,
     read_feedforward,
     read_session_reference,
     sha256_hex,
@@ -58,7 +57,7 @@ from exo_ilc.session.ingest import (
     trial_summary,
 )
 from exo_ilc.session.providers import default_providers
-from exo_ilc.session.safety import judge, kept_out, prediction_bytes, prediction_name, propose
+from exo_ilc.session.safety import judge, kept_out, prediction_bytes, prediction_name, update_bytes
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore
 from exo_ilc.sim.setup import scenario_law
@@ -288,13 +287,19 @@ class Session:
         :func:`default_providers` of this session, then the ones given to :meth:`open` /
         :meth:`create` (which win on a name clash).
         """
-        out: dict[str, Callable] = {"session_trials": self.trials}
+        out: dict[str, Callable] = {"session_trials": self.trials, "law_memory": self._memory}
         out.update(default_providers(self))
         given = self._providers
         if callable(given) and not isinstance(given, Mapping):
             given = given(self)
         out.update(dict(given or {}))
         return out
+
+    def _memory(self) -> list[dict]:
+        """What the law's updates of the learned-from trials reported (``law_info``), in order."""
+        excluded = {x["trial"] for x in self.store.exclusions()}
+        kept = [r for r in self.store.records() if r["accepted"] and r["trial"] not in excluded]
+        return [r.get("law_info") or {} for r in kept]
 
     @property
     def law(self):
@@ -521,18 +526,6 @@ class Session:
                 results.append(result)
         return results
 
-    def _update(self, data: TrialData):
-        """``(bytes, prediction, None)``: the update checked as a motion; or (None, None, why)."""
-        u_next, expected, note = propose(self.law, data, self.model, self.reference)
-        if u_next is None:
-            return None, None, note
-        tau_next = self.tau_ff(u_next)
-        bad = self.torque_violation(tau_next)
-        if bad:
-            return None, None, f"update refused: {bad}"
-        self._note = note
-        return feedforward_bytes(self.reference.t, u_next, tau_next), expected, None
-
     def _add_locked(self, item: _Incoming, records: list[dict]) -> AddResult:
         """Add one checked trial (the lock held, ``records`` current)."""
         path, table = item.path, item.table
@@ -554,13 +547,14 @@ class Session:
         max_e = np.abs(data.e).max(axis=0)
         reason, departure = judge(self.store, ran_name, records, data, repeat)
         reason = reason or growth_verdict(kept, float(max_e.max()), self.limits)
-        new_ff = expected = self._note = None
+        new_ff = expected = None
+        law_info: dict = {}
         if reason is None:
-            new_ff, expected, reason = self._update(data)
+            new_ff, expected, reason, law_info = update_bytes(self, data)
             if new_ff is None:
                 self._law = None  # it saw a trial it must not keep
         if new_ff is not None:
-            next_name, note = self.store.feedforward_name(k), self._note
+            next_name, note = self.store.feedforward_name(k), law_info.pop("note", None)
             next_source = f"the {self.law_name} update of trial {k}" + (f" ({note})" * bool(note))
         elif kept_out({"reason": reason}):  # the next trial runs the same proposal again
             next_name, next_source = ran_name, f"trial {k} kept out: the same feedforward"
@@ -586,6 +580,7 @@ class Session:
             "next_source": next_source,
             "departure": None if math.isnan(departure) else departure,
             "next_prediction_sha256": None if pred is None else sha256_hex(pred),
+            "law_info": law_info if new_ff is not None else None,
         }
         # Writes: content first (named by nothing yet), then the record (commit point),
         # then what is derived from the records.

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.signal import savgol_filter
 
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.ltv import LTVLifted
@@ -139,6 +138,8 @@ def _smooth(q: np.ndarray, window: int) -> np.ndarray:
     if window <= 1:
         return q
     window = min(window | 1, (q.shape[0] - 1) | 1)
+    from scipy.signal import savgol_filter  # slow to import: on first use
+
     return savgol_filter(q, window, min(4, window - 1), axis=0, mode="interp")
 
 

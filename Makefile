@@ -27,8 +27,8 @@ $(DEMO_STAMP): pyproject.toml | $(BIN)/python
 	@touch $@
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	@echo "installing exo-ilc with the test and myo extras (log: $(LOG))"
-	@$(PIP) -e '.[test,myo]' $(QUIET)
+	@echo "installing exo-ilc with the test, myo and osim extras (log: $(LOG))"
+	@$(PIP) -e '.[test,myo,osim]' $(QUIET)
 	@touch $@ $(DEMO_STAMP)
 
 $(DOCS_STAMP): pyproject.toml | $(BIN)/python

@@ -124,6 +124,8 @@ def page_data(session, cache: dict | None = None) -> dict:
         if row.sha256 not in cache:
             cache[row.sha256] = trial_signals(session, rec)
         verdict = "accepted" if row.accepted else "rejected"
+        if not row.accepted and str(row.reason or "").startswith("kept out"):
+            verdict = "kept out"  # departed from its prediction (a push, a spasm)
         if row.excluded is not None:
             verdict = "excluded"
         trials.append(

@@ -52,9 +52,9 @@ def torque_map_along(
     c = np.empty((N, n))
     crba, nle = pin.crba, pin.nonLinearEffects
     for k in range(N):
-        M = crba(model, data, q[k])
-        A[k] = np.triu(M) + np.triu(M, 1).T
+        A[k] = crba(model, data, q[k])  # upper triangle filled
         c[k] = nle(model, data, q[k], qd[k])
+    A = np.triu(A) + np.swapaxes(np.triu(A, 1), 1, 2)  # symmetric, all samples at once
     dq = dv = None
     if a is not None:
         dq, dv = np.empty((N, n, n)), np.empty((N, n, n))

@@ -163,3 +163,32 @@ def test_a_non_finite_linearization_is_a_refused_update_not_a_traceback():
     trial = p.run(np.zeros((p.N, p.n)))
     with pytest.raises(UpdateRefused, match="no model"):
         law.update(trial)
+
+
+def test_the_batched_matrix_exponential_equals_scipys():
+    from scipy.linalg import expm
+
+    from exo_ilc.control.increment import expm_batched
+
+    rng = np.random.default_rng(5)
+    for scale in (1e-3, 1.0, 40.0):
+        Z = rng.normal(size=(50, 9, 9)) * scale
+        want = expm(Z)
+        got = expm_batched(Z)
+        assert np.abs(got - want).max() <= 1e-11 * np.abs(want).max()
+
+
+def test_the_prediction_of_the_next_trial_is_the_linear_model_of_the_patient():
+    p = _LinearPatient()
+    law = IncrementILC(p.linearize, p.fb, p.dt, p.N)
+    assert law.predicted_error(np.zeros((p.N, p.n))) is None  # no model before an update
+    u = np.zeros((p.N, p.n))
+    for _ in range(3):
+        trial = p.run(u)
+        u = law.update(trial).u_ff
+    expected, spread = law.predicted_error(u)
+    actual = p.run(u).e
+    change = np.abs(expected - trial.e).max()
+    assert spread == pytest.approx(0.75 * change)
+    # a linear patient (M varying as a sine, fitted on 5 knots): the prediction holds to 10 %
+    assert np.abs(actual - expected).max() < 0.1 * change

@@ -250,6 +250,11 @@ class IncrementILC(LearningLaw):
         Measured on the musculoskeletal arm: the increment model predicts the change of the
         error between trials to 20-75 % (relative 2-norm). Overrides
         :meth:`LearningLaw.predicted_error`.
+
+        Parameters
+        ----------
+        u_ff : (N, n) array
+            A feedforward (rad/s^2).
         """
         if self._last is None:
             return None

@@ -185,7 +185,13 @@ class IncrementEstimator:
         self._s2zt = np.zeros((self.N, d, self.n))
         self._s2t = np.zeros(self.N)
 
-    def _filtered(self, x: np.ndarray) -> np.ndarray:
+    def filtered(self, x: np.ndarray) -> np.ndarray:
+        """``x`` (N, k) through the zero-phase pre-filter (unchanged without one).
+
+        Parameters
+        ----------
+        x : (N, k) array
+        """
         if self._sos is None or self.N <= 15:
             return x
         from scipy.signal import sosfiltfilt
@@ -211,8 +217,8 @@ class IncrementEstimator:
             if not np.all(np.isfinite(x)):
                 bad = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
                 raise ExoIlcInputError(f"increment estimator: {name} is not finite at sample {bad}")
-        z = self._filtered(np.hstack(parts[:3]))
-        t = self._filtered(parts[3])
+        z = self.filtered(np.hstack(parts[:3]))
+        t = self.filtered(parts[3])
         self.k += 1
         if self.forgetting < 1.0:
             f = self.forgetting

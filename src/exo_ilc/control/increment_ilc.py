@@ -160,6 +160,9 @@ class IncrementILC(LearningLaw):
         loop is the nominal PD's, stable).
         """
         lifted, fitted = self.model(trial)
+        # with a pre-filter (noisy encoders) the step answers the filtered error: the noise
+        # above the corner is not learned into the feedforward
+        error = self.estimator.filtered(trial.e)
         if self.secant_pairs and len(self._inputs) > 1:
             U, D = secant_pairs(self._inputs, self._errors, self.secant_pairs)
             if U:
@@ -168,7 +171,7 @@ class IncrementILC(LearningLaw):
         weight = 1.0
         for _ in range(9):
             try:
-                step = lifted.norm_optimal_step(trial.e, 1.0, self.r)
+                step = lifted.norm_optimal_step(error, 1.0, self.r)
                 if np.all(np.isfinite(step)):
                     self.fit_weight = weight
                     self._lifted = lifted

@@ -1,7 +1,7 @@
 """The measurement behind docs/learning-the-patient.md: learned laws on mismatched arms.
 
     PYTHONPATH=src python benchmarks/learning_the_patient.py --out runs/patient [--iterations 50]
-        [--workers 2] [--quick] [--cases masses_-20%,mass_mismatch:newton_ilc]
+        [--workers 2] [--quick] [--cases masses_-20%,mass_mismatch:newton_ilc] [--params JSON]
 
 Runs the paper scenario (5 s, 1 ms, eta of eq. 19) on the nonlinear arm for every case below,
 seeded, in a process pool, and writes into ``--out``:
@@ -16,7 +16,8 @@ for contrast) on ``mass_mismatch``, ``length_mismatch``, ``combined_mismatch`` a
 ``mismatch_noise``; ``newton_ilc`` on the mismatches it was not tuned on (masses -20 % and
 +35 %, lengths -10 % and +10 %). ``--quick`` runs 1 s trials, 4 iterations, two cases (a
 smoke run). ``--cases`` keeps only the named cases (``LABEL`` or ``LABEL:LAW``, comma
-separated; with ``--resume`` the new results join the old ones).
+separated; with ``--resume`` the new results join the old ones); ``LABEL:LAW`` with any
+registered law runs that law on the label's case (e.g. ``mass_mismatch:patient_ilc``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
+from exo_ilc.control.registry import REGISTRY  # noqa: E402
 from exo_ilc.io import atomic_write_bytes  # noqa: E402
 from exo_ilc.sim.cases import run_patient_case  # noqa: E402
 
@@ -64,10 +66,10 @@ def _true_parameters(arms, ident):
     return out, lengths
 
 
-def run_one(case):
+def run_one(case, params=None):
     label, scenario, law, override, iterations = case
     start = time.perf_counter()
-    res = run_patient_case(scenario, law, iterations, seed=0, override=override)
+    res = run_patient_case(scenario, law, iterations, seed=0, override=override, params=params)
     seconds = time.perf_counter() - start
     run = res.run
     out = {
@@ -75,6 +77,7 @@ def run_one(case):
         "scenario": scenario,
         "law": law,
         "override": override,
+        "params": params or {},
         "seconds": seconds,
         "stopped": run.stopped,
         "max_abs_error": run.records["max_abs_error"].tolist(),
@@ -201,7 +204,9 @@ def main(argv=None):
         default=None,
         help="comma-separated LABEL or LABEL:LAW (e.g. masses_-20%%:newton_ilc); default all",
     )
+    ap.add_argument("--params", default="{}", help="the law's parameters as JSON (every case)")
     args = ap.parse_args(argv)
+    params = json.loads(args.params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = []
@@ -222,10 +227,19 @@ def main(argv=None):
     if args.cases:
         wanted = [w.strip() for w in args.cases.split(",") if w.strip()]
         known = {c[0] for c in cases} | {f"{c[0]}:{c[2]}" for c in cases}
+        # LABEL:LAW with a known label and any registered law: that law on the label's case
+        labels = {c[0]: c for c in cases}
+        extra = []
+        for w in wanted:
+            label, _, law = w.partition(":")
+            if w not in known and law in REGISTRY and label in labels:
+                _, sc, _, ov, k = labels[label]
+                extra.append((label, sc, law, ov, k))
+                known.add(w)
         unknown = [w for w in wanted if w not in known]
         if unknown:
             ap.error(f"--cases: unknown case {unknown[0]!r} (known: {sorted(known)})")
-        cases = [c for c in cases if c[0] in wanted or f"{c[0]}:{c[2]}" in wanted]
+        cases = [c for c in cases if c[0] in wanted or f"{c[0]}:{c[2]}" in wanted] + extra
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     results = []
     if args.resume and (out / "results.json").exists():
@@ -240,13 +254,13 @@ def main(argv=None):
 
     if args.workers == 1:
         for c in cases:
-            keep(run_one(c))
+            keep(run_one(c, params))
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            for fut in as_completed([pool.submit(run_one, c) for c in cases]):
+            for fut in as_completed([pool.submit(run_one, c, params) for c in cases]):
                 keep(fut.result())
     rank = {law: i for i, law in enumerate(LAWS)}
-    results.sort(key=lambda r: (rank[r["law"]], r["label"]))
+    results.sort(key=lambda r: (rank.get(r["law"], len(LAWS)), r["label"]))
     atomic_write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
     figure(results, out / "learning_the_patient.png")
     atomic_write_bytes(out / "tables.md", markdown(results).encode())

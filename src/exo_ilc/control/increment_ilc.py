@@ -155,9 +155,10 @@ class IncrementILC(LearningLaw):
     def _step(self, trial: TrialData):
         """The step on the fitted increment; drawn towards the prior while it blows up.
 
-        The Riccati recursion of a closed loop far from stable overflows: the estimate is
-        then blended with the prior (halving its weight, at most eight times; the prior's
-        loop is the nominal PD's, stable).
+        The Riccati recursion of a closed loop far from stable overflows, and a model
+        unstable over the trial predicts a response to its own step that grows without
+        bound: the estimate is then blended with the prior (halving its weight, at most
+        eight times; the prior's loop is the nominal PD's, stable).
         """
         lifted, fitted = self.model(trial)
         # with a pre-filter (noisy encoders) the step answers the filtered error: the noise
@@ -171,11 +172,17 @@ class IncrementILC(LearningLaw):
         weight = 1.0
         for _ in range(9):
             try:
-                step = lifted.norm_optimal_step(error, 1.0, self.r)
-                if np.all(np.isfinite(step)):
-                    self.fit_weight = weight
-                    self._lifted = lifted
-                    return step, fitted
+                with np.errstate(all="ignore"):
+                    step = lifted.norm_optimal_step(error, 1.0, self.r)
+                    moved = lifted.P(step) if np.all(np.isfinite(step)) else None
+                # a model whose own response to its step grows beyond 100 x the error it
+                # answers (an unstable estimate over the trial) predicts nothing: not used
+                bound = 100.0 * float(np.abs(error).max()) + 1e-9
+                if moved is not None and np.all(np.isfinite(moved)):
+                    if float(np.abs(moved).max()) <= bound:
+                        self.fit_weight = weight
+                        self._lifted = lifted
+                        return step, fitted
             except (np.linalg.LinAlgError, ExoIlcInputError):
                 pass
             if ctrl_prior is None:
@@ -359,7 +366,11 @@ class PatientILC(LearningLaw):
         inc = self.increment.update(trial)
         pairs = float(inc.info["increment_pairs"][0])
         use_rigid = rigid is not None and np.all(np.isfinite(rigid.u_ff))
-        use_rigid = use_rigid and (pairs < 1 or rel <= self.rigid_residual)
+        # the rigid arm explains the trials: absolutely (relative residual at most
+        # rigid_residual), or nearly as well as the increment does (noise inflates both)
+        inc_rel = float(inc.info["increment_residual"][0]) if pairs >= 1 else np.inf
+        explains = rel <= self.rigid_residual or rel <= 2.0 * inc_rel
+        use_rigid = use_rigid and (pairs < 1 or explains)
         if pairs >= 1 and not use_rigid:
             self.rigid_trusted = False  # for the rest of the run: the increment's steps
         chosen = rigid if use_rigid else inc

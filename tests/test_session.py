@@ -576,6 +576,7 @@ def test_providers_reach_the_law(tmp_path):
     assert set(got) == {
         "session_trials",
         "law_memory",
+        "last_prediction",
         "patient_model",
         "linearize",
         "nominal_mass",

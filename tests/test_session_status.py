@@ -170,11 +170,10 @@ def test_a_rejected_push_costs_at_most_one_trial(outliers):
 def test_an_excluded_push_costs_at_most_one_trial(outliers):
     clean, pushed = outliers["clean"].status(), outliers["excluded"].status()
     row = pushed.trials[1]
-    assert row.excluded == "the patient pushed on the shoulder"
+    assert row.accepted and row.excluded == "the patient pushed on the shoulder"
     # too early for growth to refuse it or to judge it (the first prediction is the nominal
-    # arm's); the update it drives leaves the joints' range in its own prediction: refused
-    assert max(row.max_abs_error) > 0.1 and not row.accepted, pushed.table()
-    assert "left the range" in row.reason, pushed.table()
+    # arm's, whose spread is the whole change): the therapist's exclusion keeps it out
+    assert max(row.max_abs_error) > 0.1, pushed.table()
     assert _within(pushed) == [4, 5, 6], pushed.table()
     # trial 3 ran the feedforward trial 2 ran, as if trial 2 had not happened
     assert pushed.trials[2].max_abs_error == pytest.approx(clean.trials[1].max_abs_error, abs=1e-5)

@@ -105,6 +105,7 @@ class IncrementILC(LearningLaw):
         self.fit_weight = 1.0
         self._lifted = None
         self._last = None
+        self.last_error: np.ndarray | None = None
         self.last_info: dict = {}
 
     # ------------------------------------------------------------------ state
@@ -117,6 +118,7 @@ class IncrementILC(LearningLaw):
         """Add a trial to the fit and the step-scale state: (u_ff to step from, scale)."""
         tau = self._torque(trial)
         self.estimator.add(trial.q, trial.qd, trial.qdd, tau)
+        self.last_error = np.array(trial.e, float)
         if self.secant_pairs:
             keep = self.secant_pairs + 1
             self._inputs = [*self._inputs[-keep + 1 :], np.array(trial.u_ff, float)]
@@ -317,6 +319,11 @@ class PatientILC(LearningLaw):
         ``memory() -> list of dict``: the diagnostics of this law's earlier updates (a
         session's records); one that took the increment's step after a pair of trials
         means the rigid identification is not consulted again.
+    prediction : callable, optional
+        ``prediction() -> (e, spread) or None``: what was predicted for the trial being
+        learned from (a session's stored prediction); without it the law keeps its own.
+        A rigid step whose prediction missed the trial by more than half of the change it
+        predicted ends the rigid steps for the rest of the run.
     """
 
     @property
@@ -335,14 +342,18 @@ class PatientILC(LearningLaw):
         rigid_residual: float = 0.2,
         name: str | None = None,
         memory: Callable[[], list[dict]] | None = None,
+        prediction: Callable[[], tuple | None] | None = None,
     ):
         if name:
             self.name = name
         self._newton, self.increment = newton, increment
+        self._prediction = prediction
+        self._pending = None  # (expected error, the trial's error) of the last rigid step
         self.rigid_residual = float(rigid_residual)
         self.n = increment.n
         self.rigid_trusted = True
-        for past in memory() if memory is not None else []:
+        self._memory = memory() if memory is not None else []
+        for past in self._memory:
             if past.get("rigid_step") == 0.0 and past.get("increment_pairs", 0.0) >= 1.0:
                 self.rigid_trusted = False  # an earlier update of this run left it behind
         self._stepped: LearningLaw | None = None
@@ -354,6 +365,8 @@ class PatientILC(LearningLaw):
         Overrides :meth:`LearningLaw.update`.
         """
         rigid = None
+        if self.rigid_trusted and self._rigid_mispredicted(trial):
+            self.rigid_trusted = False
         if self.rigid_trusted:
             try:
                 with np.errstate(all="ignore"):
@@ -366,10 +379,12 @@ class PatientILC(LearningLaw):
         inc = self.increment.update(trial)
         pairs = float(inc.info["increment_pairs"][0])
         use_rigid = rigid is not None and np.all(np.isfinite(rigid.u_ff))
-        # the rigid arm explains the trials: absolutely (relative residual at most
-        # rigid_residual), or nearly as well as the increment does (noise inflates both)
-        inc_rel = float(inc.info["increment_residual"][0]) if pairs >= 1 else np.inf
-        explains = rel <= self.rigid_residual or rel <= 2.0 * inc_rel
+        # the rigid arm explains the trials: its relative residual at most rigid_residual,
+        # or the identification's own test passes (an arm explains how the trials differ
+        # better than the prior; encoder noise keeps the residual itself high: 0.75 at
+        # sigma 1e-4 rad, where the musculoskeletal arm fails the test at 0.39-3)
+        used = rigid is not None and float(np.max(rigid.info.get("identification_used", [0])))
+        explains = rel <= self.rigid_residual or bool(used)
         use_rigid = use_rigid and (pairs < 1 or explains)
         if pairs >= 1 and not use_rigid:
             self.rigid_trusted = False  # for the rest of the run: the increment's steps
@@ -379,7 +394,39 @@ class PatientILC(LearningLaw):
         info = dict(inc.info)
         info["rigid_identification_residual"] = np.full(self.n, rel)
         info["rigid_step"] = np.full(self.n, float(use_rigid))
+        self._pending = None
+        if use_rigid and pairs >= 1 and self._prediction is None:
+            expected = self.newton.predicted_error(chosen.u_ff)
+            self._pending = None if expected is None else expected[0]
+        self._memory = [*self._memory, {k: float(v[0]) for k, v in info.items()}]
         return LearningUpdate(chosen.u_ff, info, controller=None)
+
+    def _rigid_mispredicted(self, trial: TrialData) -> bool:
+        """Whether the last rigid step's prediction missed this trial by over half its change.
+
+        The prediction is the session's stored one (``prediction``) or the one this law made;
+        only a rigid step taken after a pair of trials is judged (the first step is the
+        nominal arm's for both models). The departure is measured against the change the
+        step was predicted to make (encoder noise does not make it large: a 0.38 rad change
+        predicted to 0.012 rad at sigma 1e-4 rad).
+        """
+        last = self._memory[-1] if self._memory else {}
+        if not (last.get("rigid_step") == 1.0 and last.get("increment_pairs", 0.0) >= 1.0):
+            return False
+        if self._prediction is not None:
+            stored = self._prediction()
+            expected = None if stored is None else stored[0]
+        else:
+            expected = self._pending
+        if expected is None or np.shape(expected) != trial.e.shape:
+            return False
+        self.increment._replay()  # the previous trial's error, also in a rebuilt law
+        before = self.increment.last_error
+        if before is None or before.shape != trial.e.shape:
+            return False
+        departure = float(np.abs(trial.e - expected).max())
+        change = max(float(np.abs(expected - before).max()), 1e-12)
+        return departure > 0.5 * change
 
     def predicted_error(self, u_ff):
         """The expectation of the law whose step was taken (Newton's or the increment's).

@@ -381,7 +381,8 @@ def _patient(c: LawContext, p: dict):
 
     increment, _ = _increment(c, p)
     memory = c.providers.get("law_memory")
-    law = PatientILC(newton, increment, p["rigid_residual"], memory=memory)
+    prediction = c.providers.get("last_prediction")
+    law = PatientILC(newton, increment, p["rigid_residual"], memory=memory, prediction=prediction)
     return law, c.feedback
 
 

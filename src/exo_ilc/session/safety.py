@@ -42,6 +42,7 @@ __all__ = [
     "judge",
     "kept_out",
     "admit",
+    "stored_prediction",
 ]
 
 #: Most halvings of a proposal's step before the update is refused as leaving the range.
@@ -298,13 +299,26 @@ def judge(store, ran_name: str, records: list[dict], data, repeat: bool = False)
     """
     if repeat or (records and kept_out(records[-1]) and records[-1]["ran_feedforward"] == ran_name):
         return None, float("nan")  # the second trial of a kept-out feedforward is not judged
+    return departure_verdict(data, stored_prediction(store, ran_name, records))
+
+
+def stored_prediction(store, ran_name: str, records: list[dict]):
+    """The ``(e, spread)`` stored with feedforward ``ran_name`` (sha256-checked), or None.
+
+    Parameters
+    ----------
+    store : SessionStore
+    ran_name : str
+    records : list of dict
+    """
     made = [r for r in records if r["next_feedforward"] == ran_name]
     sha = made[-1].get("next_prediction_sha256") if made else None
     if sha is None:
-        return None, float("nan")
+        return None
     name = prediction_name(ran_name)
     raw = store.read_checked(name, sha)
-    return departure_verdict(data, read_prediction(store.path(name), raw, data.n))
+    n = len(records[0]["max_abs_error"]) if records else 0
+    return read_prediction(store.path(name), raw, n)
 
 
 def admit(session, trial: int):

@@ -34,7 +34,7 @@ from exo_ilc.control.wrappers import TorqueGuard
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
-from exo_ilc.session import DEFAULT_LAW
+from exo_ilc.session import DEFAULT_LAW, safety
 from exo_ilc.session.create import plan_session, session_scenario, write_session
 from exo_ilc.session.formats import (
     FEEDFORWARD_COLUMNS,
@@ -57,7 +57,6 @@ from exo_ilc.session.ingest import (
     trial_summary,
 )
 from exo_ilc.session.providers import default_providers
-from exo_ilc.session.safety import judge, kept_out, prediction_bytes, prediction_name, update_bytes
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore
 from exo_ilc.sim.setup import scenario_law
@@ -288,6 +287,7 @@ class Session:
         :meth:`create` (which win on a name clash).
         """
         out: dict[str, Callable] = {"session_trials": self.trials, "law_memory": self._memory}
+        out["last_prediction"] = lambda: getattr(self, "_expected_now", None)
         out.update(default_providers(self))
         given = self._providers
         if callable(given) and not isinstance(given, Mapping):
@@ -530,7 +530,7 @@ class Session:
         """Add one checked trial (the lock held, ``records`` current)."""
         path, table = item.path, item.table
         seen = [r for r in records if r["sha256"] == item.sha]  # kept out, then the same again:
-        repeat = bool(seen) and seen[-1] is records[-1] and kept_out(seen[-1])
+        repeat = bool(seen) and seen[-1] is records[-1] and safety.kept_out(seen[-1])
         if seen and not repeat:
             r = seen[0]
             return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
@@ -545,25 +545,26 @@ class Session:
         data = self._trial_data(table, ran, how)
         k = len(records) + 1
         max_e = np.abs(data.e).max(axis=0)
-        reason, departure = judge(self.store, ran_name, records, data, repeat)
+        reason, departure = safety.judge(self.store, ran_name, records, data, repeat)
+        self._expected_now = safety.stored_prediction(self.store, ran_name, records)
         reason = reason or growth_verdict(kept, float(max_e.max()), self.limits)
         new_ff = expected = None
         law_info: dict = {}
         if reason is None:
-            new_ff, expected, reason, law_info = update_bytes(self, data)
+            new_ff, expected, reason, law_info = safety.update_bytes(self, data)
             if new_ff is None:
                 self._law = None  # it saw a trial it must not keep
         if new_ff is not None:
             next_name, note = self.store.feedforward_name(k), law_info.pop("note", None)
             next_source = f"the {self.law_name} update of trial {k}" + (f" ({note})" * bool(note))
-        elif kept_out({"reason": reason}):  # the next trial runs the same proposal again
+        elif safety.kept_out({"reason": reason}):  # the next trial runs the same proposal again
             next_name, next_source = ran_name, f"trial {k} kept out: the same feedforward"
         else:
             this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
             b = min([*kept, this], key=lambda r: max(r["max_abs_error"]))
             next_name = b["ran_feedforward"]
             next_source = f"fallback: the feedforward best trial {b['trial']} ran"
-        pred = None if expected is None else prediction_bytes(self.reference.t, expected)
+        pred = None if expected is None else safety.prediction_bytes(self.reference.t, expected)
         hashes = self.store.known_hashes(self.meta, records)
         record = {
             "trial": k,
@@ -588,7 +589,7 @@ class Session:
         if new_ff is not None:
             self.store.put(next_name, new_ff)
             if pred is not None:
-                self.store.put(prediction_name(next_name), pred)
+                self.store.put(safety.prediction_name(next_name), pred)
         self.store.write_record(k, record)
         self.store.recover(self.meta, [*records, record])
         self._law_seen = (k, len(exclusions))

@@ -114,8 +114,12 @@ def _grid() -> dict:
     add("tone_0.05", "note_2.5s", "patient_ilc", {"cutoff": 10}, "cutoff10", trials=10)
     for rho in (3e-2, 1e-1):
         add("spastic", "reach_2s", "patient_ilc", {"rho": rho}, f"rho{rho:g}", trials=10)
-    for patient, ref in (("tone_0.03", "note_2.5s"), ("passive", "reach_and_return_4s"),
-                         ("tone_0.05", "reach_2s"), ("kp400", "note_2.5s")):
+    for patient, ref in (
+        ("tone_0.03", "note_2.5s"),
+        ("passive", "reach_and_return_4s"),
+        ("tone_0.05", "reach_2s"),
+        ("kp400", "note_2.5s"),
+    ):
         add(patient, ref, "patient_ilc", {"cutoff": 10}, "cutoff10", trials=10)
     for patient in ("passive", "tone_0.03", "tone_0.05"):
         add(patient, "note_2.5s", "patient_ilc", {"cutoff": 20}, "cutoff20", trials=10)

@@ -1,27 +1,13 @@
-"""Shared fixtures: the paper arm's URDF and example-robot-data robots."""
+"""Shared fixtures: the paper arm's URDF, and the fixtures of the output-folder commands."""
 
 from __future__ import annotations
 
-import importlib.metadata
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-ARM_URDF = REPO / "urdf" / "exo_arm.urdf"
-
-
-def erd_robots() -> Path:
-    share = importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share")
-    return Path(str(share)) / "example-robot-data" / "robots"
-
-
-ROBOTS = {
-    "exo_arm": ARM_URDF,
-    "double_pendulum": erd_robots() / "double_pendulum_description/urdf/double_pendulum.urdf",
-    "finger_edu": erd_robots() / "finger_edu_description/robots/finger_edu.urdf",
-    "ur5": erd_robots() / "ur_description/urdf/ur5_robot.urdf",
-}
+from tests.support.outputs import cli, full_disk, read_only, small_run  # noqa: F401 - fixtures
+from tests.support.robots import ARM_URDF
 
 
 @pytest.fixture(scope="session")

@@ -1,46 +1,15 @@
-"""The command line as a whole: help, `exo-ilc laws`, option checks shared by the commands.
-
-Helpers here (``run_cli``, ``assert_one_line``, ``EXO_ILC``, ``cli_env``) are shared by the
-other tests/test_cli_*.py files.
-"""
+"""The command line as a whole: help, `exo-ilc laws`, option checks shared by the commands."""
 
 from __future__ import annotations
 
-import os
-import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
-from exo_ilc.cli import main
+from tests.support.cli import REPO, assert_one_line, run_cli
 
 COMMANDS = ("paper", "compare", "study", "cohort", "analyze", "laws", "session", "play", "urdf")
 COMMANDS += ("info",)
-
-REPO = Path(__file__).resolve().parents[1]
-EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
-
-
-def cli_env() -> dict:
-    """Environment for the real console script: this tree's code first."""
-    return {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
-
-
-def run_cli(capsys, *args) -> SimpleNamespace:
-    """``exo-ilc ARGS`` in this process: returncode, stdout, stderr."""
-    capsys.readouterr()
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
-
-
-def assert_one_line(proc, needle: str, code: int = 2) -> None:
-    """Exit ``code`` and exactly one line on stderr that contains ``needle``."""
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == code, proc.stderr
-    assert len(lines) == 1 and needle in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
 
 
 def test_top_level_help_lists_every_command_with_one_line(capsys):

@@ -2,11 +2,7 @@
 
 import pytest
 
-from tests import output_places
-from tests.test_cli_common import assert_one_line
-
-# The fixture of tests/output_places.py this module uses (pytest finds it by name here).
-cli = output_places.cli
+from tests.support.cli import assert_one_line
 
 
 @pytest.mark.parametrize("command", ["paper", "study", "compare"])

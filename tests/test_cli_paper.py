@@ -16,14 +16,8 @@ import numpy as np
 import pytest
 
 from exo_ilc.jobs import PLAYBACK
-from tests import output_places
-from tests.output_places import SHORT, places
-from tests.test_cli_common import assert_one_line
-
-# The fixtures of tests/output_places.py this module uses (pytest finds them by name here).
-cli = output_places.cli
-full_disk = output_places.full_disk
-small_run = output_places.small_run
+from tests.support.cli import assert_one_line
+from tests.support.outputs import SHORT, places
 
 
 def test_reference_csv_errors_name_the_file(cli, tmp_path):

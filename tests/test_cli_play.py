@@ -8,7 +8,8 @@ import subprocess
 
 import pytest
 
-from tests.test_cli_common import EXO_ILC, assert_one_line, cli_env, run_cli
+from tests.support.cli import assert_one_line, cli_env, run_cli
+from tests.support.sessions import EXO_ILC
 
 
 @pytest.mark.parametrize(

@@ -1,13 +1,7 @@
 """``exo-ilc play --html``: a page that cannot be written is one line, exit 2, nothing replaced."""
 
-from tests import output_places
-from tests.output_places import places
-from tests.test_cli_common import assert_one_line
-
-# The fixtures of tests/output_places.py this module uses (pytest finds them by name here).
-cli = output_places.cli
-read_only = output_places.read_only
-small_run = output_places.small_run
+from tests.support.cli import assert_one_line
+from tests.support.outputs import places
 
 
 def test_play_html_into_bad_places_is_one_line_exit_2(cli, tmp_path, read_only, small_run):

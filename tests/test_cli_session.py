@@ -12,8 +12,8 @@ import pytest
 
 from exo_ilc.reference import Reference
 from exo_ilc.session.session import Session
-from tests.test_cli_common import EXO_ILC, assert_one_line, cli_env, run_cli
-from tests.test_session import Q_FINAL, make_session, synthetic_trial
+from tests.support.cli import assert_one_line, cli_env, run_cli
+from tests.support.sessions import EXO_ILC, Q_FINAL, make_session, synthetic_trial
 
 TRIALS = 6
 

@@ -27,9 +27,7 @@ from exo_ilc.reference import Reference
 from exo_ilc.sim.engines.pinocchio import pinocchio_trial
 from exo_ilc.sim.engines.reference import reference_trial
 from exo_ilc.sim.nonlinear import NonlinearPlant
-
-from .conftest import ROBOTS, erd_robots
-from .test_rodrigues import RPR_URDF
+from tests.support.robots import ROBOTS, RPR_URDF, erd_robots
 
 OUTPUTS = ("q", "qd", "qdd", "u", "v")
 EXACT = ("saturated", "bad", "saturated_samples")

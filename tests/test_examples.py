@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from exo_ilc.config.scenario import load_scenario
-from tests.test_cli_common import run_cli
+from tests.support.cli import run_cli
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -14,7 +14,7 @@ import pytest
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.serve import serve
 from exo_ilc.session.watch import watch
-from tests.test_session import make_session, synthetic_trial
+from tests.support.sessions import make_session, synthetic_trial
 
 
 def test_only_regular_csv_files_are_taken_and_the_rest_is_named_once(tmp_path):

@@ -5,9 +5,8 @@ import json
 import numpy as np
 
 from exo_ilc.jobs import PLAYBACK, paper_job
-from tests.output_places import SHORT
-
-from .conftest import REPO
+from tests.support.outputs import SHORT
+from tests.support.sessions import REPO
 
 
 def test_a_scenario_with_its_own_urdf_finishes_the_run(tmp_path):

@@ -6,8 +6,7 @@ from pathlib import Path
 import pytest
 
 from exo_ilc.meshes import package_dirs, resolve_mesh
-
-from .conftest import ROBOTS, erd_robots
+from tests.support.robots import ROBOTS, erd_robots
 
 UR5 = ROBOTS["ur5"]
 UR5_BASE = "package://example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"

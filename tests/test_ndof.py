@@ -21,8 +21,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.nonlinear import NonlinearPlant, pd_reference
 from exo_ilc.sim.providers import law_providers
 from exo_ilc.urdf import build_models, default_urdf
-
-from .conftest import erd_robots
+from tests.support.robots import erd_robots
 
 #: example-robot-data robots as the exoskeleton's chain: URDF below robots/, tip link.
 ROBOTS = {

@@ -19,7 +19,7 @@ import pytest
 from exo_ilc.dynamics.rigid_body import ArmModel, gravity, mass_matrix
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.osim import read_osim, write_osim_urdf
-from tests.test_session import EXO_ILC, env
+from tests.support.sessions import EXO_ILC, env
 
 MODEL = Path(__file__).parent / "data" / "arm4.osim"
 CHOICES = [

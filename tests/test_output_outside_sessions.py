@@ -12,7 +12,7 @@ import hashlib
 import pytest
 
 from exo_ilc.cli import main
-from tests.test_session import make_session, synthetic_trial
+from tests.support.sessions import make_session, synthetic_trial
 
 
 def _digest(root):

@@ -14,8 +14,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.linearized import LinearizedPlant
 from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.plant import StateBound
-
-from .conftest import ARM_URDF
+from tests.support.robots import ARM_URDF
 
 FB = PDFeedback([10.0, 25.0, 2.0], [4.6, 15.0, 6.0])
 

@@ -7,7 +7,7 @@ import numpy as np
 from exo_ilc.cli import main
 from exo_ilc.io import PlantTrajectories, Trajectories, read_trajectories, write_trajectories
 from exo_ilc.viz.scene import PlaybackData
-from tests.conftest import ARM_URDF
+from tests.support.robots import ARM_URDF
 
 
 def test_musculoskeletal_trajectories_are_read_back_and_played(tmp_path, capsys):

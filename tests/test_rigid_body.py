@@ -12,8 +12,7 @@ from exo_ilc.dynamics.rigid_body import (
     inverse_dynamics_along,
 )
 from exo_ilc.errors import ExoIlcInputError
-
-from .conftest import ARM_URDF, ROBOTS
+from tests.support.robots import ARM_URDF, ROBOTS
 
 
 @pytest.mark.parametrize("name", ["exo_arm", "ur5"])

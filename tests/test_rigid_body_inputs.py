@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from .conftest import ARM_URDF
+from tests.support.robots import ARM_URDF
 
 
 def test_pinocchio_functions_name_the_function_and_the_argument():

@@ -11,35 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 from exo_ilc.dynamics.rodrigues import RodriguesModel
 from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
-
-from .conftest import ROBOTS, erd_robots
-
-# A chain with a prismatic joint, joint origins with rotations and off-axis mass centres:
-# none of the example robots has a prismatic joint in a serial chain.
-RPR_URDF = """<?xml version="1.0"?>
-<robot name="rpr">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="0.1 0.02 0.3" rpy="0.3 0.1 -0.2"/><mass value="2.0"/>
-    <inertia ixx="0.05" ixy="0.001" ixz="-0.002" iyy="0.04" iyz="0.003" izz="0.03"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="0.0 -0.05 0.1" rpy="-0.4 0.2 0.9"/><mass value="1.2"/>
-    <inertia ixx="0.02" ixy="0.0" ixz="0.001" iyy="0.025" iyz="0.0" izz="0.01"/></inertial></link>
-  <link name="l2b"><inertial><origin xyz="0.05 0.0 0.0"/><mass value="0.3"/>
-    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
-  <link name="l3"><inertial><origin xyz="0.2 0.01 -0.03" rpy="0.5 0.0 0.1"/><mass value="0.8"/>
-    <inertia ixx="0.01" ixy="0.0005" ixz="0.0" iyy="0.012" iyz="0.0" izz="0.006"/></inertial></link>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0.0 0.0 0.1" rpy="0.1 -0.2 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
-  <joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0.2 0.1 0.4" rpy="0.7 0.0 -0.5"/><axis xyz="0.6 0 0.8"/>
-    <limit lower="-0.5" upper="0.5" effort="10" velocity="1"/></joint>
-  <joint name="j2_fixed" type="fixed"><parent link="l2"/><child link="l2b"/>
-    <origin xyz="0.0 0.1 0.0" rpy="0 0.3 0"/></joint>
-  <joint name="j3" type="revolute"><parent link="l2b"/><child link="l3"/>
-    <origin xyz="0.1 0.0 0.2" rpy="0.0 0.4 0.2"/><axis xyz="0.0 1.0 1.0"/>
-    <limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
-</robot>
-"""
+from tests.support.robots import ROBOTS, RPR_URDF, erd_robots
 
 
 @pytest.fixture(scope="module")

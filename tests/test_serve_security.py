@@ -20,9 +20,10 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from tests.test_session import EXO_ILC, env, make_session, synthetic_trial
-from tests.test_session_serve import Browser, until
-from tests.tools import CHROMIUM, need
+from tests.support.browser import Browser
+from tests.support.machine import CHROMIUM, need
+from tests.support.serving import until
+from tests.support.sessions import EXO_ILC, env, make_session, synthetic_trial
 
 #: A server whose connections time out after 1 s of silence and 3 s in all (10 and 60 s in
 #: use), as the CLI runs it.

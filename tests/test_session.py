@@ -1,8 +1,4 @@
-"""Sessions: readers, validation, safety fallback, status, lock, watch (real files, processes).
-
-Helpers here (``make_session``, ``synthetic_trial``, ``tree_digest``) are shared by
-test_session_crash.py and test_session_e2e.py.
-"""
+"""Sessions: readers, validation, safety fallback, status, lock, watch (real files, processes)."""
 
 from __future__ import annotations
 
@@ -11,10 +7,8 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -32,80 +26,15 @@ from exo_ilc.session.session import (
     read_feedforward,
 )
 from exo_ilc.session.store import SessionBusy
-
-REPO = Path(__file__).resolve().parents[1]
-EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
-Q_FINAL = [np.pi / 2, np.pi / 4, np.pi / 6]
-
-
-def env() -> dict:
-    """Environment for subprocesses: this worktree's code first."""
-    e = dict(os.environ)
-    e["PYTHONPATH"] = os.pathsep.join([str(REPO / "src"), str(REPO), e.get("PYTHONPATH", "")])
-    e["OPENBLAS_NUM_THREADS"] = "1"
-    e["MPLBACKEND"] = "Agg"
-    return e
-
-
-def write_reference(path: Path, duration=0.5, dt=1e-3) -> Reference:
-    ref = Reference.quintic(Q_FINAL, duration, dt)
-    path.write_bytes(csv_bytes(["t", "q1", "q2", "q3"], np.column_stack([ref.t, ref.q])))
-    return ref
-
-
-def make_session(folder: Path, duration=0.5, **kwargs) -> Session:
-    """A session on a short quintic reference (0.5 s at 1 ms unless told)."""
-    ref_file = folder.parent / f"{folder.name}_reference.csv"
-    write_reference(ref_file, duration)
-    return Session.create(folder, ref_file, **kwargs)
-
-
-def base_session(tmp_path_factory, name: str, trials=()) -> Path:
-    """A norm-optimal session made once per test module, with the named synthetic trials."""
-    work = tmp_path_factory.mktemp(name)
-    s = make_session(work / "S", law="norm_optimal")
-    for i, trial in enumerate(trials):
-        s.add(synthetic_trial(s, work / trial, seed=i))
-    return work / "S"
-
-
-def session_copy(base: Path, tmp_path: Path, **kwargs) -> Session:
-    """A copy of the session ``base`` in ``tmp_path / "S"``, opened: a test may change it."""
-    import shutil
-
-    dst = tmp_path / "S"
-    shutil.copytree(base, dst)
-    return Session.open(dst, **kwargs)
-
-
-def synthetic_trial(session: Session, path: Path, scale=1e-2, seed=0, extra=()) -> Path:
-    """A valid trial file: the reference plus a smooth error of size ``scale`` (rad)."""
-    ref = session.reference
-    rng = np.random.default_rng(seed)
-    w = rng.uniform(1, 3, 3)
-    e = scale * np.sin(np.pi * ref.t[:, None] / ref.duration * w) * [1.0, 0.7, 0.4]
-    q = ref.q - e
-    cols = ["t", "q1", "q2", "q3"]
-    data = [ref.t, q]
-    if "qd" in extra:
-        cols += ["qd1", "qd2", "qd3"]
-        data.append(np.gradient(q, ref.t, axis=0))
-    if "tau" in extra:
-        cols += ["tau1", "tau2", "tau3"]
-        data.append(np.full_like(q, 1.5))
-    path.write_bytes(csv_bytes(cols, np.column_stack(data)))
-    return path
-
-
-def tree_digest(folder: Path) -> dict:
-    """relative path -> sha256 of every file under ``folder`` (hidden ones included)."""
-    out = {}
-    for p in sorted(folder.rglob("*")):
-        if p.is_file():
-            out[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
-        else:
-            out[str(p.relative_to(folder)) + "/"] = "dir"
-    return out
+from tests.support.sessions import (
+    EXO_ILC,
+    Q_FINAL,
+    env,
+    make_session,
+    session_copy,
+    synthetic_trial,
+    tree_digest,
+)
 
 
 # ---------------------------------------------------------------------------- readers

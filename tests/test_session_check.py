@@ -7,7 +7,7 @@ import pytest
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.check import check_session
-from tests.test_session import make_session
+from tests.support.sessions import make_session
 
 
 def test_every_joint_is_checked_for_range_speed_and_torque(tmp_path):

@@ -18,7 +18,7 @@ import json
 import subprocess
 import sys
 
-from tests.test_session import EXO_ILC, env, make_session, synthetic_trial
+from tests.support.sessions import EXO_ILC, env, make_session, synthetic_trial
 
 KILLS = 52
 

@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from tests.test_session import EXO_ILC, env, write_reference
+from tests.support.robots import four_joint_urdf
+from tests.support.sessions import EXO_ILC, env, write_reference
 
 
 @pytest.mark.parametrize("dt", ["1e-9", "1e-7"])
@@ -76,9 +77,8 @@ def _four_joint_plan(tmp_path, reference_header: str):
 
     from exo_ilc.io import csv_bytes
     from exo_ilc.session.create import plan_session
-    from tests.test_setup import _four_joint_urdf
 
-    urdf = _four_joint_urdf(tmp_path)
+    urdf = four_joint_urdf(tmp_path)
     (tmp_path / "s.toml").write_text(
         "[reference]\nq_final = [0.5, 0.4, 0.6, 0.2]\n[feedback]\nkp = 10.0\nkv = 6.0\n"
     )
@@ -113,7 +113,7 @@ def test_effort_limits_scale_with_body_mass_unless_given(tmp_path):
     import json
 
     from exo_ilc.session.session import Session
-    from tests.test_session import write_reference
+    from tests.support.sessions import write_reference
 
     ref = tmp_path / "ref.csv"
     write_reference(ref)

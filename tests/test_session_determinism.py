@@ -8,8 +8,8 @@ import signal
 import subprocess
 import sys
 
-from tests.test_session import EXO_ILC, env, make_session
-from tests.test_session_serve import drop, exoskeleton, plant_trial, start_server, wait_records
+from tests.support.serving import drop, start_server, wait_records
+from tests.support.sessions import EXO_ILC, env, exoskeleton, make_session, plant_trial
 
 TRIALS = 4
 

@@ -12,7 +12,6 @@ joint within 1e-3 rad by trial 5" is stated for that scenario.
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_session import EXO_ILC, Q_FINAL, env
+from tests.support.sessions import EXO_ILC, Q_FINAL, env, run_exoskeleton
 
 TRIALS = 5
 TOLERANCE = 1e-3
@@ -57,28 +56,6 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
         table = np.column_stack([data.t, data.q, data.qd, data.qdd, result.torque])
         atomic_write_bytes(trial, csv_bytes(cols, table))
         subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
-
-
-def run_exoskeleton(script, session: Path, work: Path, trials: int) -> tuple[dict, str]:
-    """Run ``script`` as the exoskeleton's own process against ``session`` (files only).
-
-    Returns the session's ``status --json`` afterwards and the process's output.
-    """
-    exo = subprocess.run(
-        [sys.executable, str(script), str(session), str(work), str(trials)],
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    assert exo.returncode == 0, exo.stderr[-3000:]
-    status = subprocess.run(
-        [EXO_ILC, "session", "status", str(session), "--json"],
-        check=True,
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    return json.loads(status.stdout), exo.stdout
 
 
 @pytest.fixture(scope="module")

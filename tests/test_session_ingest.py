@@ -11,7 +11,7 @@ import pytest
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
-from tests.test_session import (
+from tests.support.sessions import (
     EXO_ILC,
     base_session,
     env,

@@ -22,8 +22,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from tests.test_session import EXO_ILC, env  # noqa: E402
-from tests.test_session_e2e import run_exoskeleton  # noqa: E402
+from tests.support.sessions import EXO_ILC, env, run_exoskeleton
 
 TRIALS = 3
 DURATION, DT = 0.5, 0.004

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from exo_ilc.config.scenario import load_scenario
@@ -11,27 +9,11 @@ from exo_ilc.io import csv_bytes
 from exo_ilc.reference import Reference
 from exo_ilc.session.session import Session
 from exo_ilc.sim.setup import build_arms, build_plant
-
-ARM7 = Path(__file__).resolve().parents[1] / "urdf" / "exo_arm7.urdf"
-Q_FINAL = [0.6, 0.4, 0.0, 0.8, 0.0, 0.0, 0.0]
-CONFIG = f"""
-[arm]
-urdf = "{ARM7}"
-[run]
-duration = 1.0
-dt = 0.004
-[reference]
-q_final = {Q_FINAL}
-[feedback]
-kp = 225.0
-kv = 30.0
-[nonlinear]
-patient_mass_factor = 1.2
-"""
+from tests.support.robots import SEVEN_JOINT_CONFIG
 
 
 def test_a_seven_joint_session_learns_through_its_files(tmp_path):
-    (tmp_path / "arm7.toml").write_text(CONFIG)
+    (tmp_path / "arm7.toml").write_text(SEVEN_JOINT_CONFIG)
     scenario = load_scenario(tmp_path / "arm7.toml")
     ref = scenario.reference()
     names = ["t", *(f"q_{j}" for j in scenario.joint_names)]  # columns named by joint

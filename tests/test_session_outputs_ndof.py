@@ -17,7 +17,7 @@ from exo_ilc.io import csv_bytes
 from exo_ilc.reference import Reference
 from exo_ilc.session.session import Session
 from exo_ilc.sim.setup import build_arms, build_plant
-from tests.conftest import ROBOTS, erd_robots
+from tests.support.robots import ROBOTS, erd_robots
 
 ARMS = {
     "ur5": (ROBOTS["ur5"], [0.3, -0.4, 0.5, -0.2, 0.3, 0.1], [0.0] * 6),

@@ -13,9 +13,11 @@ import math
 import pytest
 
 from exo_ilc.session.report import page_data, write_report
-from tests.test_session_report import session  # noqa: F401 - a fixture
-from tests.test_session_serve import Browser, until
-from tests.tools import CHROMIUM, need
+from tests.support.browser import Browser
+from tests.support.machine import CHROMIUM, need
+from tests.support.robots import SEVEN_JOINT_CONFIG
+from tests.support.serving import until
+from tests.support.sessions import two_trial_session
 
 #: Boxes (client rectangles) of every chart's plot area, legend entries and line labels.
 BOXES = """
@@ -26,6 +28,11 @@ JSON.stringify(Array.from(document.querySelectorAll('.chart svg')).map(function 
           labels: Array.from(svg.querySelectorAll('text.legend, text.hlabel')).map(box)};
 }))
 """
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    return two_trial_session(tmp_path_factory.mktemp("report"))
 
 
 def _overlap(a, b) -> bool:
@@ -86,10 +93,9 @@ def test_a_seven_joint_session_has_a_column_and_a_chart_per_joint_by_its_names(t
     from exo_ilc.io import csv_bytes
     from exo_ilc.session.session import Session
     from exo_ilc.sim.setup import build_arms, build_plant
-    from tests.test_session_ndof import CONFIG
 
     chromium = need("chromium", CHROMIUM, "apt-get install chromium")
-    (tmp_path / "arm7.toml").write_text(CONFIG)
+    (tmp_path / "arm7.toml").write_text(SEVEN_JOINT_CONFIG)
     scenario = load_scenario(tmp_path / "arm7.toml")
     ref = scenario.reference()
     (tmp_path / "ref.csv").write_bytes(csv_bytes(["t", *(f"q{j + 1}" for j in range(7))],

@@ -11,21 +11,14 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.report import MAX_POINTS, page_data, write_report
 from exo_ilc.session.session import Session
 from exo_ilc.viz.scene import PlaybackData, build_playback
-from tests.test_session import make_session
-from tests.test_session_serve import exoskeleton, plant_trial
-from tests.test_viz import _arm_pixels, _chromium, _screenshot
-from tests.tools import CHROMIUM, need
+from tests.support.browser import arm_pixels, chromium, screenshot
+from tests.support.machine import CHROMIUM, need
+from tests.support.sessions import make_session, two_trial_session
 
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    work = tmp_path_factory.mktemp("report")
-    s = make_session(work / "S", duration=1.0)
-    plant, scenario = exoskeleton(work)
-    for k in (1, 2):
-        s.add(plant_trial(s, plant, scenario, work / f"trial_{k}.csv"))
-    s.exclude(2, "the patient <coughed> & moved")
-    return Session.open(s.root)
+    return two_trial_session(tmp_path_factory.mktemp("report"))
 
 
 def test_page_data_holds_what_the_page_draws(session):
@@ -53,7 +46,7 @@ def test_the_report_is_one_self_contained_page(session, tmp_path):
     assert not re.search(r"""(src|href)=["']?https?:""", text)  # nothing fetched at run time
     assert "<coughed>" not in text  # inlined data cannot close or open a tag
     need("chromium", CHROMIUM, "apt-get install chromium")
-    dom = _chromium(path, 5000, "--dump-dom").stdout
+    dom = chromium(path, 5000, "--dump-dom").stdout
     assert dom.count("<tr class=") == 2, dom[:2000]
     assert "excluded: the patient &lt;coughed&gt; &amp; moved" in dom
     assert "next trial runs" in dom and "<svg" in dom
@@ -66,8 +59,8 @@ def test_the_session_playback_draws_the_arm(session, tmp_path):
     assert sorted(data.q) == [1, 2] and data.plant == "recorded"
     html = tmp_path / "play.html"
     build_playback(PlaybackData.from_session(session.root, [2])).write_html(html)
-    early = _arm_pixels(_screenshot(html, tmp_path / "early.png", 500))
-    late = _arm_pixels(_screenshot(html, tmp_path / "late.png", 1500))
+    early = arm_pixels(screenshot(html, tmp_path / "early.png", 500))
+    late = arm_pixels(screenshot(html, tmp_path / "late.png", 1500))
     assert early.sum() > 400 and late.sum() > 400
     assert (early ^ late).sum() > 100, "the arm does not move"
 

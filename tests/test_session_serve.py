@@ -3,104 +3,29 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from exo_ilc.session.session import Session
-from tests.test_session import EXO_ILC, env, make_session
-from tests.test_viz import _listening_addresses
-from tests.tools import CHROMIUM, need
-
-COLUMNS = ["t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qdd1", "qdd2", "qdd3"]
-COLUMNS += ["tau1", "tau2", "tau3"]
-#: A server process as the CLI would run it: an input error is one line and exit 2.
-SERVE = """
-import sys
-from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.session.serve import serve
-try:
-    sys.exit(serve(sys.argv[1], sys.argv[2], settle=30.0))
-except ExoIlcInputError as exc:
-    print(exc, file=sys.stderr)
-    sys.exit(2)
-"""
-
-
-def exoskeleton(work: Path):
-    """The paper's nonlinear arm (masses +20 %, eta of eq. 19) under computed torque + PD."""
-    from exo_ilc.config.scenario import load_scenario
-    from exo_ilc.sim.setup import build_arms, build_plant
-
-    scenario = load_scenario()
-    return build_plant(scenario, "nonlinear", build_arms(scenario, work / "arms")), scenario
-
-
-def plant_trial(session, plant, scenario, path: Path, push=None, noise=None) -> Path:
-    """Run the session's next feedforward on ``plant``; log t, q, qd, qdd, tau to ``path``.
-
-    ``push``: ``(joint, start, length, torque)``, the patient's torque (N m) on one joint for
-    a while (a push: not in the exoskeleton's torque log), the trial otherwise the same.
-    ``noise``: ``(seed, size)`` of the encoder's noise on q (rad).
-    """
-    from exo_ilc.io import atomic_write_bytes, csv_bytes
-
-    ref = session.reference
-    tau_patient = None
-    if push is not None:
-        j, start, length, torque = push
-        tau_patient = np.zeros_like(ref.q)
-        tau_patient[(ref.t >= start) & (ref.t < start + length), j] = torque
-    ff = session.next_feedforward().u_ff
-    result = plant.run_trial(ff, ref, scenario.feedback(), tau_patient=tau_patient)
-    d = result.data
-    q = d.q
-    if noise is not None:
-        q = q + noise[1] * np.random.default_rng(noise[0]).standard_normal(q.shape)
-    table = np.column_stack([d.t, q, d.qd, d.qdd, result.torque])
-    atomic_write_bytes(path, csv_bytes(COLUMNS, table))
-    return path
-
-
-def start_server(root: Path, inbox: Path):
-    proc = subprocess.Popen(
-        [sys.executable, "-c", SERVE, str(root), str(inbox)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env(),
-    )
-    line = proc.stdout.readline()
-    assert "page http://127.0.0.1:" in line, (line, proc.stderr.read() if proc.poll() else "")
-    return proc, line.split("page ")[1].split()[0]
-
-
-def drop(inbox: Path, source: Path) -> Path:
-    """Hand a trial file to the inbox as an exoskeleton would: rename, then the marker."""
-    target = inbox / source.name
-    os.replace(source, target)
-    (inbox / (source.name + ".done")).touch()
-    return target
-
-
-def wait_records(root: Path, n: int, timeout: float = 120.0) -> None:
-    deadline = time.monotonic() + timeout
-    while len(list((root / "records").glob("*.json"))) < n:
-        assert time.monotonic() < deadline, f"no record {n} after {timeout} s"
-        time.sleep(0.05)
-
-
-def get_json(url: str):
-    with urllib.request.urlopen(url, timeout=60) as resp:
-        return json.loads(resp.read())
+from tests.support.browser import Browser
+from tests.support.machine import CHROMIUM, need
+from tests.support.serving import (
+    SERVE,
+    drop,
+    get_json,
+    listening_addresses,
+    start_server,
+    until,
+    wait_records,
+)
+from tests.support.sessions import EXO_ILC, env, exoskeleton, make_session, plant_trial
 
 
 @pytest.fixture
@@ -131,7 +56,7 @@ def test_server_takes_inbox_trials_once_beside_the_cli_and_stops_on_sigterm(serv
     wait_records(session.root, 3)
     (inbox / "trial_3.csv").touch()  # touched again, same content: not added twice
     time.sleep(1.0)
-    addresses = _listening_addresses(proc.pid)
+    addresses = listening_addresses(proc.pid)
     assert addresses and all(a.startswith("127.0.0.1:") for a in addresses), addresses
     state = get_json(url + "api/state")
     assert [t["file"] for t in state["trials"]] == ["trial_1.csv", "trial_2.csv", "trial_3.csv"]
@@ -197,89 +122,6 @@ def test_exclusion_from_the_page(served, tmp_path):
 
 
 # ---------------------------------------------------------------------------- the page
-class Browser:
-    """Headless Chromium driven through the DevTools protocol (tornado's websocket client)."""
-
-    def __init__(self, chromium: str, profile: Path):
-        import asyncio
-
-        from tornado.websocket import websocket_connect
-
-        self.proc = subprocess.Popen(
-            [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={profile}", "--remote-debugging-port=0",
-             "--window-size=1200,900", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
-        deadline = time.monotonic() + 60
-        while not (profile / "DevToolsActivePort").is_file():
-            assert time.monotonic() < deadline, "chromium did not start"
-            time.sleep(0.1)
-        time.sleep(0.2)
-        port = (profile / "DevToolsActivePort").read_text().split()[0]
-        pages = get_json(f"http://127.0.0.1:{port}/json/list")
-        ws = next(p["webSocketDebuggerUrl"] for p in pages if p["type"] == "page")
-        self.loop = asyncio.new_event_loop()
-
-        async def connect():
-            return await websocket_connect(ws, max_message_size=2**27)
-
-        self.conn = self.loop.run_until_complete(connect())
-        self.events: list = []
-        self.n = 0
-
-    def call(self, method: str, **params):
-        self.n += 1
-        msg = json.dumps({"id": self.n, "method": method, "params": params})
-        self._run(self.conn.write_message, msg)
-        while True:
-            reply = json.loads(self._run(self.conn.read_message))
-            if reply.get("id") == self.n:
-                assert "error" not in reply, reply
-                return reply["result"]
-            self.events.append(reply)
-
-    def _run(self, method, *args):
-        async def go():
-            return await method(*args)
-
-        return self.loop.run_until_complete(go())
-
-    def js(self, expression: str):
-        out = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
-        return out["result"].get("value")
-
-    def errors(self) -> list:
-        self.js("1")  # collect the events sent so far
-        out = []
-        for e in self.events:
-            m, p = e.get("method"), e.get("params", {})
-            if m == "Runtime.exceptionThrown":
-                out.append(p["exceptionDetails"].get("text"))
-            elif m == "Runtime.consoleAPICalled" and p.get("type") == "error":
-                out.append(str(p.get("args")))
-            elif m == "Log.entryAdded" and p["entry"].get("level") == "error":
-                out.append(p["entry"].get("text"))
-        return out
-
-    def close(self):
-        self.conn.close()
-        self.loop.close()
-        self.proc.kill()
-        self.proc.wait()
-
-
-def until(condition, timeout: float, step: float = 0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(step)
-    return condition()
-
-
 def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     session, inbox, plant, scenario, proc, url = served

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_session import EXO_ILC, env
+from tests.support.sessions import EXO_ILC, env
 
 TRIALS = 3
 Q_FINAL = [0.6, 0.4, 0.5]

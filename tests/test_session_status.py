@@ -12,13 +12,7 @@ import numpy as np
 import pytest
 
 from exo_ilc.cli import main
-from tests.test_session import (
-    EXO_ILC,
-    base_session,
-    env,
-    session_copy,
-    tree_digest,
-)
+from tests.support.sessions import EXO_ILC, base_session, env, session_copy, tree_digest
 
 #: Run as root without the capabilities that override file permissions: a read-only folder
 #: is then read-only for the command, as for any user.
@@ -114,7 +108,7 @@ def _run(root, plant, scenario, work, trials: int, push_at=None, exclude=None):
     1e-6 rad (seeded by the trial number) makes every trial a file of its own.
     """
     from exo_ilc.session.session import Session
-    from tests.test_session_serve import plant_trial
+    from tests.support.sessions import plant_trial
 
     for k in range(1, trials + 1):
         s = Session.open(root)
@@ -132,8 +126,7 @@ def _within(status, tol=1e-3) -> list[int]:
 
 @pytest.fixture(scope="module")
 def outliers(tmp_path_factory):
-    from tests.test_session import make_session
-    from tests.test_session_serve import exoskeleton
+    from tests.support.sessions import exoskeleton, make_session
 
     work = tmp_path_factory.mktemp("outliers")
     plant, scenario = exoskeleton(work)
@@ -199,7 +192,7 @@ def test_exclusion_is_append_only_and_refuses_bad_requests(session):
 
 
 def test_excluding_an_earlier_trial_leaves_what_runs_next_and_its_reason(tmp_path):
-    from tests.test_session import make_session, synthetic_trial
+    from tests.support.sessions import make_session, synthetic_trial
 
     s = make_session(tmp_path / "S", law="norm_optimal")
     for k in range(3):

@@ -12,7 +12,7 @@ import pytest
 from exo_ilc.cli import main
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.session import Session
-from tests.test_session import base_session, session_copy, synthetic_trial, tree_digest
+from tests.support.sessions import base_session, session_copy, synthetic_trial, tree_digest
 
 
 @pytest.fixture(scope="module")

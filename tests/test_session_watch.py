@@ -13,7 +13,7 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
 from exo_ilc.session.watch import check_watch_arguments, watch
-from tests.test_session import base_session, make_session, session_copy, synthetic_trial
+from tests.support.sessions import base_session, make_session, session_copy, synthetic_trial
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.sim.compare import run_case
 from exo_ilc.sim.learning import StopReason
 from exo_ilc.sim.setup import setup_run
+from tests.support.robots import four_joint_urdf
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.004}}
 ARM7_URDF = Path(__file__).resolve().parents[1] / "urdf" / "exo_arm7.urdf"
@@ -87,32 +88,13 @@ SEVEN_GAINS = (
 )
 
 
-def _four_joint_urdf(folder) -> str:
-    """A four-joint arm (shoulder abduction and flexion, elbow, wrist deviation) as a URDF."""
-    from dataclasses import replace
-
-    from exo_ilc.arm import arm_from_anthropometry
-    from exo_ilc.urdf import write_arm_urdf
-
-    seven = arm_from_anthropometry(joints=7)
-    by_name = {j.name: j for j in seven.joints}
-    upper, fore = by_name["shoulder_internal_rotation"].child, by_name["forearm_pronation"].child
-    joints = (
-        by_name["shoulder_abduction"],
-        replace(by_name["shoulder_flexion"], child=upper),
-        replace(by_name["elbow_flexion"], child=fore),
-        by_name["wrist_radial_deviation"],
-    )
-    return str(write_arm_urdf(replace(seven, joints=joints, name="arm4"), folder / "arm4.urdf"))
-
-
 @pytest.mark.parametrize("arm", ["joints = 7", "urdf7", "urdf4"])
 def test_arms_of_four_and_seven_joints_learn_on_the_linearized_plant(tmp_path, arm):
     if arm == "urdf7":
         arm = f'urdf = "{ARM7_URDF}"'
     gains = SEVEN_GAINS
     if arm == "urdf4":
-        arm = f'urdf = "{_four_joint_urdf(tmp_path)}"'
+        arm = f'urdf = "{four_joint_urdf(tmp_path)}"'
         gains = "[reference]\nq_final = [0.5, 0.4, 0.6, 0.2]\n[feedback]\nkp = 10.0\nkv = 6.0\n"
     scenario = _scenario(tmp_path, f"[arm]\n{arm}\n" + gains)
     n = scenario.n_joints

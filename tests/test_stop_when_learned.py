@@ -23,7 +23,7 @@ from exo_ilc.parallel.runner import Task, run_tasks
 from exo_ilc.sim.learning import StopReason, run_learning
 from exo_ilc.sim.linearized import LinearizedPlant
 from exo_ilc.sim.setup import setup_run
-from tests.test_cli_common import assert_one_line, run_cli
+from tests.support.cli import assert_one_line, run_cli
 
 TOL = 2e-3  # the paper's law on the linearized plant: every joint within it by trial ~10
 SHORT = "[run]\niterations = 6\nduration = 1.0\ndt = 0.005\nplants = ['linearized']\n"

@@ -14,8 +14,7 @@ from exo_ilc.arm import arm_from_anthropometry, paper_arm
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, UnsupportedChainError
 from exo_ilc.urdf import MissingMeshWarning, build_models, default_urdf, load_urdf, write_arm_urdf
-
-from .conftest import ARM_URDF, erd_robots
+from tests.support.robots import ARM_URDF, erd_robots
 
 
 def test_regenerating_defaults_reproduces_committed_files(tmp_path):

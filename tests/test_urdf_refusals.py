@@ -13,8 +13,8 @@ from exo_ilc.cli import main
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.urdf import build_models
-from tests.conftest import ARM_URDF
-from tests.test_session import synthetic_trial, write_reference
+from tests.support.robots import ARM_URDF
+from tests.support.sessions import synthetic_trial, write_reference
 
 ELBOW_LIMIT = r'<limit effort="30.0" velocity="10.0" lower="[^"]+" upper="[^"]+"/>'
 

@@ -3,26 +3,23 @@
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 import urllib.request
 from pathlib import Path
 
-import numpy as np
 import pytest
-from PIL import Image
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.jobs import PLAYBACK, paper_job
 from exo_ilc.viz.scene import PlaybackData, build_playback
-from tests.tools import CHROMIUM, NODE, need
+from tests.support.browser import arm_pixels, chromium, screenshot
+from tests.support.machine import CHROMIUM, NODE, need
+from tests.support.serving import free_port, listening_addresses
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
@@ -98,52 +95,12 @@ def test_cue_names_the_pose_shown_while_playing_and_after_the_end(run_dir):
     assert "iteration 1 t = 1.0 s" in text, text
 
 
-def _chromium(html: Path, budget_ms: int, *extra: str) -> subprocess.CompletedProcess:
-    profile = tempfile.mkdtemp()
-    cmd = [
-        CHROMIUM,
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-        "--window-size=800,600",
-        f"--virtual-time-budget={budget_ms}",
-        *extra,
-        html.resolve().as_uri(),
-    ]
-    try:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-def _screenshot(html: Path, out: Path, budget_ms: int) -> np.ndarray:
-    _chromium(html, budget_ms, f"--screenshot={out}")
-    assert out.is_file(), "chromium wrote no screenshot"
-    return np.asarray(Image.open(out).convert("RGB")).astype(int)
-
-
-def _arm_pixels(img: np.ndarray) -> np.ndarray:
-    """Pixels in the forearm's orange (URDF rgba 0.9 0.45 0.15).
-
-    Only the orange counts: the upper arm's blue is too close to meshcat's sky gradient to tell
-    apart reliably, and nothing else in the scene is orange (an arm-free scene has none).
-    """
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return (r > 150) & (g > 50) & (g < 170) & (b < 100) & (r - b > 100)
-
-
 def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     html = run_dir / PLAYBACK
-    early = _screenshot(html, tmp_path / "early.png", 1500)
-    late = _screenshot(html, tmp_path / "late.png", 4500)
-    arm_early, arm_late = _arm_pixels(early), _arm_pixels(late)
+    early = screenshot(html, tmp_path / "early.png", 1500)
+    late = screenshot(html, tmp_path / "late.png", 4500)
+    arm_early, arm_late = arm_pixels(early), arm_pixels(late)
     assert arm_early.sum() > 400, "the arm's colours are missing from the picture"
     assert arm_late.sum() > 400
     # The arm moved: its pixels changed place between the two times.
@@ -160,7 +117,7 @@ def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_p
     # On a loaded machine the frames come slower than virtual time: a budget that ends
     # before the last frame shows a cue still on its way, so a longer one is tried then.
     for budget in (30_000, 120_000, 300_000):
-        dom = _chromium(html, int(pb.duration * 1000) + budget, "--dump-dom").stdout
+        dom = chromium(html, int(pb.duration * 1000) + budget, "--dump-dom").stdout
         cue = re.search(r'<div id="exo-ilc-cue"[^>]*>(.*?)</div>', dom, re.S)
         assert cue, "no cue in the page"
         text = re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", cue.group(1)))
@@ -169,46 +126,8 @@ def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_p
     assert "iteration 3 t = 5.0 s" in text, text
 
 
-def _listening_addresses(pid: int) -> set[str]:
-    """Local addresses of the TCP sockets in LISTEN state owned by process ``pid``."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    found = set()
-    for table, family in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 6)):
-        try:
-            lines = Path(table).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            fields = line.split()
-            local, state, inode = fields[1], fields[3], fields[9]
-            if state != "0A" or inode not in inodes:  # 0A = LISTEN
-                continue
-            addr_hex, port_hex = local.split(":")
-            if family == 4:
-                addr = socket.inet_ntop(socket.AF_INET, bytes.fromhex(addr_hex)[::-1])
-            else:
-                raw = bytes.fromhex(addr_hex)
-                raw = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
-                addr = socket.inet_ntop(socket.AF_INET6, raw)
-            found.add(f"{addr}:{int(port_hex, 16)}")
-    return found
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen(
         [EXO_ILC, "play", str(run_dir), "--serve", "--port", str(port)],
         stdout=subprocess.PIPE,
@@ -225,7 +144,7 @@ def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
             if proc.poll() is not None:
                 break
         assert url == f"http://127.0.0.1:{port}/static/", proc.stderr.read()
-        addresses = _listening_addresses(proc.pid)
+        addresses = listening_addresses(proc.pid)
         assert addresses, "the server listens on nothing"
         assert all(a.startswith("127.0.0.1:") for a in addresses), addresses
         with urllib.request.urlopen(url, timeout=10) as resp:

@@ -1,4 +1,4 @@
-"""Helpers for the tests of commands that write an output folder (not a test module).
+"""Fixtures of the commands that write an output folder (tests/conftest.py provides them).
 
 ``cli`` runs ``exo-ilc ARGS`` in this process; ``small_run`` is a finished two-iteration
 ``paper`` run to play back; ``full_disk`` and ``read_only`` are folders that cannot be written
@@ -14,9 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from exo_ilc.jobs import paper_job
-from tests.test_cli_common import run_cli
-from tests.tools import need
+from tests.support.cli import run_cli
+from tests.support.machine import need
 
 #: A short scenario: two iterations of one second.
 SHORT = "[run]\niterations = 2\nduration = 1.0\n"
@@ -35,6 +34,8 @@ def cli(capsys):
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     """A finished ``paper`` run of :data:`SHORT` (no playback); its scenario is ``../s.toml``."""
+    from exo_ilc.jobs import paper_job
+
     out = tmp_path_factory.mktemp("small") / "run"
     cfg = out.parent / "s.toml"
     cfg.write_text(SHORT)

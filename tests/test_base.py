@@ -84,7 +84,10 @@ def test_a_400_digit_gain_is_one_line_naming_the_parameter():
         (lambda: StepSchedule((HUGE,), (1.0, 2.0)), "threshold 1: an integer"),
         (lambda: PDFeedback([1.0, HUGE], [1.0, 1.0]), "Kp[1]: an integer"),
         (lambda: NewtonILC(lambda trial: None, q=HUGE), "newton_ilc q: an integer"),
-        (lambda: NewtonILC(lambda trial: None, inner_iterations=HUGE), "inner_iterations must"),
+        (
+            lambda: NewtonILC(lambda trial: None, inner_iterations=HUGE),
+            "inner_iterations: an integer",
+        ),
         (lambda: ConstrainedNormOptimal(PDFeedback([1.0], [1.0]), 0.01, 8, r=HUGE), "r: an"),
     ]
     for build, message in cases:

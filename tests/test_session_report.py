@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.session.playback import playback_data, session_playback
 from exo_ilc.session.report import MAX_POINTS, page_data, write_report
-from exo_ilc.session.session import Session
-from exo_ilc.viz.scene import PlaybackData, build_playback
+from exo_ilc.viz.scene import build_playback
 from tests.support.browser import arm_pixels, chromium, screenshot
 from tests.support.machine import CHROMIUM, need
 from tests.support.sessions import make_session, two_trial_session
@@ -55,10 +55,10 @@ def test_the_report_is_one_self_contained_page(session, tmp_path):
 
 def test_the_session_playback_draws_the_arm(session, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
-    data = PlaybackData.from_path(session.root)
+    data = playback_data(session.root)
     assert sorted(data.q) == [1, 2] and data.plant == "recorded"
     html = tmp_path / "play.html"
-    build_playback(PlaybackData.from_session(session.root, [2])).write_html(html)
+    build_playback(session_playback(session.root, [2])).write_html(html)
     early = arm_pixels(screenshot(html, tmp_path / "early.png", 500))
     late = arm_pixels(screenshot(html, tmp_path / "late.png", 1500))
     assert early.sum() > 400 and late.sum() > 400
@@ -68,6 +68,6 @@ def test_the_session_playback_draws_the_arm(session, tmp_path):
 def test_playback_of_a_session_names_what_is_missing(tmp_path):
     s = make_session(tmp_path / "S")
     with pytest.raises(ExoIlcInputError, match="no trials recorded yet"):
-        PlaybackData.from_path(s.root)
+        playback_data(s.root)
     with pytest.raises(ExoIlcInputError, match="--plant is for runs"):
-        PlaybackData.from_path(s.root, plant="nonlinear")
+        playback_data(s.root, plant="nonlinear")

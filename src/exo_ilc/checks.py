@@ -1,4 +1,4 @@
-"""The one validator: TOML keys of a scenario and the parameters of a law.
+"""The one validator: TOML keys of a scenario, law parameters, CLI arguments, JSON documents.
 
 Every check takes the value read from a file and the key path to name in an error, and returns
 the value (converted where a conversion is part of the rule). A bad value raises
@@ -33,6 +33,10 @@ __all__ = [
     "validate",
     "merge",
     "check_names",
+    "from_text",
+    "optional",
+    "matching",
+    "instance",
 ]
 
 Check = Callable[[object, tuple], object]
@@ -69,6 +73,16 @@ def shown(value) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+def _named(name: str, text: str) -> str:
+    """``"name: text"``, or ``text`` alone when ``name`` is empty (argparse names the option)."""
+    return f"{name}: {text}" if name else text
+
+
+def _bound(x) -> str:
+    """A range's end as written: an integer exactly, a float with ``%g``."""
+    return str(x) if isinstance(x, numbers.Integral) else f"{x:g}"
+
+
 def to_float(value, name: str) -> float:
     """One number as a Python float (NaN and infinities pass), else one line naming it.
 
@@ -84,11 +98,11 @@ def to_float(value, name: str) -> float:
     float
     """
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ExoIlcInputError(f"{name}: expected a number, got {shown(value)}")
+        raise ExoIlcInputError(_named(name, f"expected a number, got {shown(value)}"))
     try:
         return float(value)
     except OverflowError:  # an integer beyond the floats' range
-        raise ExoIlcInputError(f"{name}: {shown(value)} is too large for a float") from None
+        raise ExoIlcInputError(_named(name, f"{shown(value)} is too large for a float")) from None
 
 
 def check_number(
@@ -135,14 +149,44 @@ def check_number(
     if isinstance(value, np.generic):
         value = value.item()
     if integer and not isinstance(value, numbers.Integral):
-        raise ExoIlcInputError(f"{name}: expected an integer, got {shown(value)}")
+        raise ExoIlcInputError(_named(name, f"expected an integer, got {shown(value)}"))
     if not math.isfinite(as_float):
-        raise ExoIlcInputError(f"{name}: {shown(value)} is not finite")
+        raise ExoIlcInputError(_named(name, f"{shown(value)} is not finite"))
     outside = as_float < lo or as_float > hi
     if outside or (open_lo and as_float == lo) or (open_hi and as_float == hi):
-        rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
-        raise ExoIlcInputError(f"{name}: {shown(value)} is outside {rng}")
+        rng = f"{'(' if open_lo else '['}{_bound(lo)}, {_bound(hi)}{')' if open_hi else ']'}"
+        raise ExoIlcInputError(_named(name, f"{shown(value)} is outside {rng}"))
     return value
+
+
+def from_text(text: str, integer: bool = False, name: str = ""):
+    """The number a command-line argument spells (to check with :func:`check_number`).
+
+    Parameters
+    ----------
+    text : str
+        The argument as typed.
+    integer : bool
+        Whether it must spell an integer (``"3.0"`` does not).
+    name : str
+        The option named in an error (empty: argparse names it).
+
+    Returns
+    -------
+    int or float
+
+    Examples
+    --------
+    >>> from_text("http", integer=True)
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: expected an integer, got 'http'
+    """
+    try:
+        return int(text) if integer else float(text)
+    except ValueError:
+        what = "an integer" if integer else "a number"
+        raise ExoIlcInputError(_named(name, f"expected {what}, got {text!r}")) from None
 
 
 def number(lo=-math.inf, hi=math.inf, integer=False, open_lo=False) -> Check:
@@ -384,3 +428,56 @@ def check_names(names, allowed, what: str) -> tuple[str, ...]:
     if not out:
         raise ExoIlcInputError(f"no {what} named")
     return tuple(out)
+
+
+def optional(check: Check) -> Check:
+    """A check that lets None (JSON's ``null``) through and checks anything else.
+
+    Parameters
+    ----------
+    check : callable
+        ``check(value, path)`` of the value when it is set.
+    """
+
+    def check_optional(value, path):
+        return None if value is None else check(value, path)
+
+    return check_optional
+
+
+def matching(pattern, what: str) -> Check:
+    """A check of a string that matches ``pattern`` whole (a sha256, a file name).
+
+    Parameters
+    ----------
+    pattern : re.Pattern
+        Anchored regular expression.
+    what : str
+        What a match is, named in an error ("a sha256").
+    """
+
+    def check(value, path):
+        if not (isinstance(value, str) and pattern.match(value)):
+            raise ExoIlcInputError(f"{where(path)}: expected {what}, got {shown(value)}")
+        return value
+
+    return check
+
+
+def instance(kind: type, what: str) -> Check:
+    """A check that the value is a ``kind`` (a JSON list or object).
+
+    Parameters
+    ----------
+    kind : type
+        E.g. ``list`` or ``dict``.
+    what : str
+        Named in an error ("a list", "an object").
+    """
+
+    def check(value, path):
+        if not isinstance(value, kind):
+            raise ExoIlcInputError(f"{where(path)}: expected {what}, got {shown(value)}")
+        return value
+
+    return check

@@ -23,6 +23,7 @@ import socket
 import sys
 from pathlib import Path
 
+from exo_ilc import checks
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -118,13 +119,7 @@ def integer(lo: int, hi: int):
         text : str
             The option's value.
         """
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{value} is outside [{lo}, {hi}]")
-        return value
+        return argument(text, lo, hi, integer=True)
 
     return parse
 
@@ -153,16 +148,37 @@ def number(lo: float = -math.inf, hi: float = math.inf, open_lo: bool = False):
         text : str
             The option's value.
         """
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value) or value < lo or value > hi or (open_lo and value == lo):
-            rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
-            raise argparse.ArgumentTypeError(f"{text} is outside {rng}")
-        return value
+        return argument(text, lo, hi, open_lo=open_lo)
 
     return parse
+
+
+def argument(text: str, lo, hi, integer: bool = False, open_lo: bool = False):
+    """``text`` as the number it spells, checked by :func:`exo_ilc.checks.check_number`.
+
+    The argparse face of the one validator: the same words as a scenario key's error,
+    without the name (argparse puts ``argument --OPTION:`` before them).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    lo, hi : float
+        The allowed range (closed, or open below with ``open_lo``).
+    integer : bool
+        Whether only an integer is allowed.
+    open_lo : bool
+        Whether ``lo`` itself is excluded.
+
+    Returns
+    -------
+    int or float
+    """
+    try:
+        value = checks.from_text(text, integer)
+        return checks.check_number(value, "", lo, hi, integer=integer, open_lo=open_lo)
+    except ExoIlcInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 #: ``--seed``: the one seed check of every command, an integer in [0, MAX_SEED].

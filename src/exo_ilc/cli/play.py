@@ -65,7 +65,8 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed arguments.
     """
-    from exo_ilc.viz.scene import PlaybackData, build_playback
+    from exo_ilc.session.playback import playback_data
+    from exo_ilc.viz.scene import build_playback
 
     if not args.html and not args.serve:
         raise ExoIlcInputError("play: give --html FILE or --serve")
@@ -76,7 +77,7 @@ def run(args) -> int:
         check_outside_session(args.html, "--html")
     if args.serve:
         check_bind(args.host, port)
-    data = PlaybackData.from_path(args.run_dir, args.plant, _iterations(args.iterations))
+    data = playback_data(args.run_dir, args.plant, _iterations(args.iterations))
     playback = build_playback(data, speed=args.speed, fps=args.fps)
     if args.html:
         path = playback.write_html(args.html)

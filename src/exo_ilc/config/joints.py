@@ -31,7 +31,7 @@ from collections.abc import Callable, Mapping
 from functools import lru_cache
 from pathlib import Path
 
-from exo_ilc.config.checks import number, where
+from exo_ilc.checks import number, where
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
-from exo_ilc.config.checks import validate
+from exo_ilc.checks import validate
 from exo_ilc.config.scenario import PLANTS, SCHEMA, Scenario
 from exo_ilc.errors import ExoIlcInputError
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.config.checks import (
+from exo_ilc.checks import (
     merge,
     validate,
 )

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 
-from exo_ilc.config.checks import boolean, choice, number, string, vector, where
+from exo_ilc.checks import boolean, choice, number, string, vector, where
 from exo_ilc.config.joints import disturbance_table, joint_values, segment_values
+from exo_ilc.config.muscles import MUSCLE_GROUPS
 from exo_ilc.control.sgn_pdd2 import SgnPDD2Options
 from exo_ilc.disturbance import check_terms
 from exo_ilc.errors import ExoIlcInputError
@@ -39,8 +40,6 @@ def _plants(value, path):
 
 def _muscle_group(name: str, path) -> str:
     """A muscle group's (or muscle's) name of MyoSuite's arm, checked."""
-    from exo_ilc.sim.myo.model import MUSCLE_GROUPS
-
     known = set(MUSCLE_GROUPS) | {m for g in MUSCLE_GROUPS.values() for m in g}
     if name not in known:
         raise ExoIlcInputError(

@@ -19,13 +19,12 @@ Sign convention: ``e = q_d - q`` (paper, after eq. 12).
 from __future__ import annotations
 
 import math
-import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from exo_ilc.config import checks
+from exo_ilc import checks
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
@@ -79,7 +78,7 @@ def as_number(
     """A law parameter as a finite float within ``[lo, hi]``; one line naming it otherwise.
 
     The laws call it wherever they turn a parameter into a float; it is the project's one
-    numeric check (:func:`exo_ilc.config.checks.check_number`), returning a float.
+    numeric check (:func:`exo_ilc.checks.check_number`), returning a float.
 
     Parameters
     ----------
@@ -130,12 +129,7 @@ def as_integer(name: str, value, lo: int, hi: int) -> int:
     ------
     ExoIlcInputError
     """
-    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
-    if not ok or not lo <= value <= hi:
-        raise ExoIlcInputError(
-            f"{name} must be an integer in [{lo}, {hi}], got {checks.shown(value)}"
-        )
-    return int(value)
+    return int(checks.check_number(value, name, lo, hi, integer=True))
 
 
 def as_gain(

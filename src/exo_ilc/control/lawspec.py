@@ -22,9 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# The one validator of numbers (exo_ilc.config.checks); the config package's __init__ imports
-# nothing, so this does not import the scenario (which imports this module).
-from exo_ilc.config.checks import check_number
+from exo_ilc.checks import check_number
 from exo_ilc.control.base import LearningLaw, PDFeedback
 from exo_ilc.control.lifted import lifted_closed_loop
 from exo_ilc.control.sgn_pdd2 import SgnPDD2

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from exo_ilc.report.cohort_tables import trials_to_tolerance
 from exo_ilc.report.figures import ReportFigure, integer_ticks
-from exo_ilc.sim.cohort import trials_to_tolerance
 
 __all__ = ["fig_cohort_cdf", "fig_cohort_mismatch"]
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from exo_ilc.control.assist import DEFAULT_BAND
 from exo_ilc.session.ingest import computed_torque
+from exo_ilc.session.playback import recorded_trial, session_playback
 
 __all__ = [
     "MAX_POINTS",
@@ -76,9 +77,7 @@ def trial_signals(session, record: dict) -> dict:
         ``q_deg`` (n joints lists), ``tau`` (N m), ``robot_share`` (float or None),
         ``tau_source``.
     """
-    records = session.store.records()
-    ran = session._read_feedforward(record["ran_feedforward"], records)
-    data = session._trial_data(session._load_trial(record), ran)
+    data = recorded_trial(session, record)
     idx = _thin(data.t.size)
     robot = computed_torque(session.model, data.q, data.qd, data.u)
     share = None
@@ -245,10 +244,10 @@ def last_trial_playback(session) -> str | None:
     ----------
     session : Session
     """
-    from exo_ilc.viz.scene import PlaybackData, build_playback
+    from exo_ilc.viz.scene import build_playback
 
     records = session.store.records()
     if not records:
         return None
-    data = PlaybackData.from_session(session.root, [records[-1]["trial"]])
+    data = session_playback(session.root, [records[-1]["trial"]])
     return build_playback(data).static_html()

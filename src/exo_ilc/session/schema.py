@@ -8,9 +8,10 @@ line naming the file and the key.
 
 from __future__ import annotations
 
-import math
 import re
+from collections.abc import Callable
 
+from exo_ilc import checks
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = ["FORMAT", "check_name", "check_record", "check_meta", "meta_joints"]
@@ -52,31 +53,31 @@ def check_name(where, key: str, name) -> str:
     return name
 
 
-def _number_list(value) -> bool:
-    return (
-        isinstance(value, list)
-        and len(value) >= 1
-        and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
-            for x in value
-        )
-    )
+def _passes(check) -> Callable[[object], bool]:
+    """``check`` of :mod:`exo_ilc.checks` as a yes/no (the message here names file and key)."""
+
+    def ok(value) -> bool:
+        try:
+            check(value, ("value",))
+        except ExoIlcInputError:
+            return False
+        return True
+
+    return ok
 
 
+#: Each kind of value these files hold: the check of the one validator, and its words here.
 _KINDS = {
-    "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
-    "bool": (lambda v: isinstance(v, bool), "true or false"),
-    "str": (lambda v: isinstance(v, str), "a string"),
-    "str?": (lambda v: v is None or isinstance(v, str), "a string or null"),
-    "hex": (lambda v: isinstance(v, str) and bool(_HEX.match(v)), "a sha256 (64 hex digits)"),
-    "ff": (lambda v: isinstance(v, str) and bool(_FEEDFORWARD.match(v)), "feedforward/ff_K.csv"),
-    "errors": (_number_list, "a list of finite numbers >= 0, one per joint"),
-    "list": (lambda v: isinstance(v, list), "a list"),
-    "dict": (lambda v: isinstance(v, dict), "an object"),
-    "number": (
-        lambda v: isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v),
-        "a finite number",
-    ),
+    "int": (_passes(checks.number(integer=True)), "an integer"),
+    "bool": (_passes(checks.boolean), "true or false"),
+    "str": (_passes(checks.string), "a string"),
+    "str?": (_passes(checks.optional(checks.string)), "a string or null"),
+    "hex": (_passes(checks.matching(_HEX, "a sha256")), "a sha256 (64 hex digits)"),
+    "ff": (_passes(checks.matching(_FEEDFORWARD, "a feedforward")), "feedforward/ff_K.csv"),
+    "errors": (_passes(checks.vector(lo=0.0)), "a list of finite numbers >= 0, one per joint"),
+    "list": (_passes(checks.instance(list, "a list")), "a list"),
+    "dict": (_passes(checks.instance(dict, "an object")), "an object"),
+    "number": (_passes(checks.number()), "a finite number"),
 }
 
 _RECORD_KEYS = {

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.config.checks import check_names, merge
+from exo_ilc.checks import check_names, merge
 from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import DEFAULT_COHORT_LAWS, LAWS
 from exo_ilc.errors import ExoIlcInputError

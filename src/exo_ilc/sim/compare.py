@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.config.checks import check_names
+from exo_ilc.checks import check_names
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS, case_scenario
 from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.registry import LAWS

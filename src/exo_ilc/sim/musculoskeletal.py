@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from exo_ilc.config.muscles import MUSCLE_GROUPS
 from exo_ilc.control.base import TrialData
 from exo_ilc.disturbance import Disturbance
 from exo_ilc.dynamics.compiled.generic import rnea_kernel
@@ -34,7 +35,6 @@ from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
 from exo_ilc.sim.myo.mapping import ShoulderMapping, to_exo_kernel
 from exo_ilc.sim.myo.model import (
-    MUSCLE_GROUPS,
     SHOULDER_JOINTS,
     MyoOptions,
     load_myoarm,

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.config.checks import check_number
+from exo_ilc.checks import check_number
 from exo_ilc.config.scenario import Scenario
 from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
 from exo_ilc.control.registry import REGISTRY, LawContext, LawWrappers, make_law

@@ -231,60 +231,6 @@ class PlaybackData:
         q = {k: traj.q[kept.index(k)] for k in wanted}
         return cls(stored.t, stored.q_ref, q, traj.urdf, plant)
 
-    @classmethod
-    def from_path(cls, path, plant: str | None = None, iterations=None) -> PlaybackData:
-        """A run folder (``exo-ilc paper``) or a session folder (``exo-ilc session new``).
-
-        What ``exo-ilc play PATH`` plays: a folder with ``session.json`` is a session (its
-        recorded trials; ``iterations`` are trial numbers, ``plant`` must be None), any
-        other folder a run (:meth:`from_run_dir`).
-
-        Parameters
-        ----------
-        path : path-like
-        plant : {"nonlinear", "linearized", "musculoskeletal"}, optional
-        iterations : iterable of int, optional
-        """
-        if (Path(path) / "session.json").is_file():
-            if plant is not None:
-                raise ExoIlcInputError(
-                    f"{path}: a session plays its recorded trials; --plant is for runs"
-                )
-            return cls.from_session(path, iterations)
-        return cls.from_run_dir(path, plant, iterations)
-
-    @classmethod
-    def from_session(cls, root, trials=None) -> PlaybackData:
-        """The recorded trials of a session folder (``exo-ilc session new``), on its grid.
-
-        Parameters
-        ----------
-        root : path-like
-            The session folder.
-        trials : iterable of int, optional
-            Trial numbers (1-based). Default: every trial.
-        """
-        from exo_ilc.session.session import Session
-
-        session = Session.open(root)
-        records = session.store.records()
-        if not records:
-            raise ExoIlcInputError(f"{session.root}: no trials recorded yet, nothing to play")
-        have = [r["trial"] for r in records]
-        wanted = have if trials is None else [int(k) for k in trials]
-        missing = [k for k in wanted if k not in have]
-        if missing:
-            raise ExoIlcInputError(
-                f"{session.root}: no trial(s) {missing} (the session has 1..{len(have)})"
-            )
-        q = {}
-        for k in wanted:
-            r = records[k - 1]
-            ran = session._read_feedforward(r["ran_feedforward"], records)
-            q[k] = session._trial_data(session._load_trial(r), ran).q
-        ref = session.reference
-        return cls(ref.t, ref.q, q, session.store.path(session.meta["arm"]["urdf"]), "recorded")
-
 
 def _translation(p) -> np.ndarray:
     T = np.eye(4)

@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exo_ilc.config.muscles import MUSCLE_GROUPS
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = [
-    "MUSCLE_GROUPS",
     "SHOULDER_JOINTS",
     "MyoOptions",
     "Spasticity",
@@ -52,19 +52,6 @@ SHOULDER_JOINTS = (
 #: Hinges kept (the rest are locked): the coupled ones and the shoulder girdle's.
 _GIRDLE = ("sternoclavicular", "unrotscap", "acromioclavicular", "unrothum")
 
-#: Muscle groups of myoarm_r (MoBL-ARMS names) for tone and spasticity. Muscles that cross
-#: locked joints only (SUP, PQ and the hand's: no moment arm on any coordinate left) are
-#: removed from the model; a group's tone or reflex acts on the muscles it still has.
-MUSCLE_GROUPS = {
-    "shoulder": (
-        "DELT1", "DELT2", "DELT3", "SUPSP", "INFSP", "SUBSC", "TMIN", "TMAJ",
-        "PECM1", "PECM2", "PECM3", "LAT1", "LAT2", "LAT3", "CORB",
-    ),
-    "elbow_flexors": ("BIClong", "BICshort", "BRA", "BRD"),
-    "elbow_extensors": ("TRIlong", "TRIlat", "TRImed", "ANC"),
-    "forearm": ("SUP", "PT", "PQ"),
-    "wrist": ("ECRL", "ECRB", "ECU", "FCR", "FCU", "PL"),
-}  # fmt: skip
 #: Winter's segment mass fractions of the upper arm and the forearm with the hand.
 _WINTER_ARM_FRACTION = 0.028 + 0.022
 

@@ -1,10 +1,10 @@
-"""The one validator (exo_ilc.config.checks) and the law parameters checked through it."""
+"""The one validator (exo_ilc.checks) and the law parameters checked through it."""
 
 from __future__ import annotations
 
 import pytest
 
-from exo_ilc.config.checks import check_names, check_number, merge
+from exo_ilc.checks import check_names, check_number, merge
 from exo_ilc.control.registry import check_params
 from exo_ilc.errors import ExoIlcInputError
 

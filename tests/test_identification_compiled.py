@@ -10,7 +10,7 @@ from exo_ilc.dynamics.compiled_regressor import CompiledChain
 from exo_ilc.dynamics.identification import PatientIdentifier
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import UnsupportedChainError
-from tests.conftest import ROBOTS, erd_robots
+from tests.support.robots import ROBOTS, erd_robots
 
 #: A slider under a hinge: a prismatic joint on a tilted axis, then a revolute one.
 SLIDER = """<?xml version="1.0"?>

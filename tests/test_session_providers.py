@@ -8,7 +8,7 @@ import numpy as np
 
 from exo_ilc.session.providers import WINDOW_STATE, SessionPatientModel, default_providers
 from exo_ilc.session.session import Session
-from tests.test_session import make_session, synthetic_trial
+from tests.support.sessions import make_session, synthetic_trial
 
 
 def _counting(monkeypatch) -> list:

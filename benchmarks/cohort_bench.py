@@ -34,7 +34,7 @@ from pathlib import Path
 from exo_ilc.config.scenario import load_scenario
 from exo_ilc.control.registry import LAWS
 from exo_ilc.parallel.runner import Task, TaskStore, local_cluster, run_tasks
-from exo_ilc.sim.cohort import run_cohort
+from exo_ilc.studies.cohort import run_cohort
 
 PROJECTION = {"patients": 10_000, "laws": 11, "iterations": 30, "workers": 100}
 

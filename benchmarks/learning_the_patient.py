@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from exo_ilc.io import atomic_write_bytes  # noqa: E402
-from exo_ilc.sim.cases import run_patient_case  # noqa: E402
+from exo_ilc.studies.cases import run_patient_case  # noqa: E402
 
 TOL = 1e-3
 SCENARIOS = ("mass_mismatch", "length_mismatch", "combined_mismatch", "mismatch_noise")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_ilc.jobs import PLAYBACK
+from exo_ilc.studies.paper import PLAYBACK
 from tests.support.cli import assert_one_line
 from tests.support.outputs import SHORT, places
 

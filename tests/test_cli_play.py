@@ -46,7 +46,7 @@ def test_the_default_host_is_loopback(capsys):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    from exo_ilc.jobs import paper_job
+    from exo_ilc.studies.paper import paper_job
 
     out = tmp_path_factory.mktemp("run")
     short = '[run]\niterations = 2\nduration = 1.0\n[nonlinear]\nengine = "pinocchio"\n'

@@ -19,7 +19,7 @@ HEAVY = (
     "mujoco",
     "numba",
     "scipy.signal",
-    "exo_ilc.sim.cohort",
+    "exo_ilc.studies.cohort",
     "exo_ilc.control.registry",
 )
 

@@ -20,7 +20,9 @@ from exo_ilc.config.scenario import load_scenario
 from exo_ilc.control.registry import LAWS as REGISTERED
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.parallel.runner import run_tasks
-from exo_ilc.sim.cohort import (
+from exo_ilc.sim.patients import NHANES_2015_2018, Population, VirtualPatient, draw_patients
+from exo_ilc.sim.setup import build_arms
+from exo_ilc.studies.cohort import (
     CSV_HEAD,
     CohortSettings,
     cohort_csv,
@@ -33,8 +35,6 @@ from exo_ilc.sim.cohort import (
     run_patient_law,
     torque_mismatch,
 )
-from exo_ilc.sim.patients import NHANES_2015_2018, Population, VirtualPatient, draw_patients
-from exo_ilc.sim.setup import build_arms
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 EXO = Path(sys.executable).with_name("exo-ilc")

@@ -10,7 +10,7 @@ import pytest
 
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS as SCENARIOS
 from exo_ilc.config.scenario import load_scenario
-from exo_ilc.sim.compare import COMPARE_COLUMNS, compare, compare_csv, run_case
+from exo_ilc.studies.compare import COMPARE_COLUMNS, compare, compare_csv, run_case
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
@@ -152,7 +152,7 @@ def test_compare_rows_say_why_a_run_stopped():
 
 def test_compare_iterations_csv(tmp_path):
     """compare_iterations.csv: one row per law, scenario, iteration and joint."""
-    from exo_ilc.sim.compare import ITERATION_COLUMNS, compare_iterations_csv
+    from exo_ilc.studies.compare import ITERATION_COLUMNS, compare_iterations_csv
 
     config = load_scenario().config
     config["run"]["duration"] = 0.5

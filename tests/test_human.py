@@ -19,7 +19,6 @@ from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.base import TrialData
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.report.assistance import ASSISTANCE_COLUMNS, assistance_csv, assistance_metrics
-from exo_ilc.sim.compare import CaseResult
 from exo_ilc.sim.human import (
     Patient,
     PatientParams,
@@ -32,6 +31,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.providers import law_providers
 from exo_ilc.sim.setup import build_arms, build_plant, learning_options
 from exo_ilc.sim.setup import scenario_law as build_law
+from exo_ilc.studies.compare import CaseResult
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,10 @@ import sys
 
 
 def test_io_does_not_import_the_upper_layers():
-    """Importing exo_ilc.io (and the scene) loads neither the jobs nor the experiments."""
+    """Importing exo_ilc.io (and the scene) loads no study and no session."""
     code = (
         "import sys, exo_ilc.io, exo_ilc.viz.scene; "
-        "bad = [m for m in ('exo_ilc.jobs', 'exo_ilc.sim.experiment') if m in sys.modules]; "
+        "bad = [m for m in sys.modules if m.startswith(('exo_ilc.studies', 'exo_ilc.session'))]; "
         "print(bad)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -1,10 +1,10 @@
-"""exo_ilc.jobs: a paper run with the scenario's own URDF, and a reused output folder."""
+"""exo_ilc.studies.paper: a paper run with the scenario's own URDF, and a reused output folder."""
 
 import json
 
 import numpy as np
 
-from exo_ilc.jobs import PLAYBACK, paper_job
+from exo_ilc.studies.paper import PLAYBACK, paper_job
 from tests.support.outputs import SHORT
 from tests.support.sessions import REPO
 

@@ -12,8 +12,8 @@ import pytest
 
 from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.control.newton import NewtonILC
-from exo_ilc.sim.cases import run_patient_case
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
+from exo_ilc.studies.cases import run_patient_case
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.002}}
 #: With measurement noise the samples matter: the noisy case keeps the paper's 1 ms.

@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 from exo_ilc.config.scenario import load_scenario
-from exo_ilc.jobs import paper_job
 from exo_ilc.report.metrics import METRICS_COLUMNS
-from exo_ilc.sim.experiment import run_scenario
+from exo_ilc.studies.paper import paper_job, run_scenario
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
@@ -101,7 +100,7 @@ def test_cli_urdf_writes_the_seven_joint_arm_as_shipped(tmp_path):
 
 
 def test_option_study_runs_every_combination(tmp_path):
-    from exo_ilc.sim.study import STUDY_OPTIONS, ambiguity_study, study_markdown
+    from exo_ilc.studies.study import STUDY_OPTIONS, ambiguity_study, study_markdown
 
     s = load_scenario()
     s.config["run"]["iterations"] = 3
@@ -182,8 +181,8 @@ def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
 
 def test_run_json_records_the_reference_that_ran(tmp_path):
     """A 4 s reference file: run.json says 4 s (run.duration is the quintic's 5 s)."""
-    from exo_ilc.jobs import paper_job
     from exo_ilc.reference import Reference
+    from exo_ilc.studies.paper import paper_job
 
     ref = Reference.quintic([0.3, 0.2, 0.1], 4.0, 0.004)
     rows = "\n".join(

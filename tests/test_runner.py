@@ -21,9 +21,9 @@ import pytest
 
 from exo_ilc.config.scenario import load_scenario
 from exo_ilc.parallel.runner import Task, TaskStore, run_tasks
-from exo_ilc.sim.cohort import CohortSettings, cohort_tasks, run_cohort
-from exo_ilc.sim.compare import compare
 from exo_ilc.sim.patients import VirtualPatient, draw_patients
+from exo_ilc.studies.cohort import CohortSettings, cohort_tasks, run_cohort
+from exo_ilc.studies.compare import compare
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 BIN = Path(sys.executable).parent
@@ -183,7 +183,7 @@ def test_compare_runs_on_the_cluster(cluster):
 
 
 def test_study_runs_on_the_cluster(cluster):
-    from exo_ilc.sim.study import ambiguity_study
+    from exo_ilc.studies.study import ambiguity_study
 
     scenario = load_scenario()
     scenario.config["run"]["iterations"] = 2

@@ -1,7 +1,7 @@
 """End to end: the exoskeleton is a separate process that talks to the session through files.
 
 The "exoskeleton" (this file run as a script) is the paper's nonlinear arm with segment
-masses +20 % and eta of eq. (19) (``exo_ilc.sim.experiment.build_arms`` / ``build_plant`` of
+masses +20 % and eta of eq. (19) (``exo_ilc.studies.paper.build_arms`` / ``build_plant`` of
 the paper scenario), computed torque from the nominal model plus PD inside. For every trial it
 reads ``DIR/next_feedforward.csv`` and ``DIR/reference.csv``, runs the trial, writes the trial
 CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add``. The test compares the session's errors

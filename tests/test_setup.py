@@ -11,9 +11,9 @@ from exo_ilc.config.robustness import case_scenario
 from exo_ilc.config.scenario import load_scenario
 from exo_ilc.control.wrappers import AntiWindup, Forgetting
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.sim.compare import run_case
 from exo_ilc.sim.learning import StopReason
 from exo_ilc.sim.setup import setup_run
+from exo_ilc.studies.compare import run_case
 from tests.support.robots import four_joint_urdf
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.004}}
@@ -68,7 +68,7 @@ def test_a_seed_follows_the_rule_of_run_seed(tmp_path, seed):
 
 
 def test_the_paper_job_compare_and_a_setup_agree_on_the_same_run(tmp_path):
-    from exo_ilc.sim.experiment import run_scenario
+    from exo_ilc.studies.paper import run_scenario
 
     scenario = _scenario(tmp_path).overridden(
         {"run": {"iterations": 3, "plants": ["linearized"], "keep_iterations": [3]}}, "test"

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.jobs import PLAYBACK, paper_job
+from exo_ilc.studies.paper import PLAYBACK, paper_job
 from exo_ilc.viz.scene import PlaybackData, build_playback
 from tests.support.browser import arm_pixels, chromium, screenshot
 from tests.support.machine import CHROMIUM, NODE, need

@@ -34,7 +34,7 @@ def cli(capsys):
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     """A finished ``paper`` run of :data:`SHORT` (no playback); its scenario is ``../s.toml``."""
-    from exo_ilc.jobs import paper_job
+    from exo_ilc.studies.paper import paper_job
 
     out = tmp_path_factory.mktemp("small") / "run"
     cfg = out.parent / "s.toml"

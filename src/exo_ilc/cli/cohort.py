@@ -85,8 +85,8 @@ def run(args) -> int:
     from exo_ilc.config.scenario import load_run_scenario
     from exo_ilc.control.registry import LAWS
     from exo_ilc.interrupt import deferred_signals, exit_code
-    from exo_ilc.sim.cohort import DEFAULT_LAWS, run_cohort
     from exo_ilc.sim.patients import Population
+    from exo_ilc.studies.cohort import DEFAULT_LAWS, run_cohort
 
     laws = common.names(args.laws, LAWS, "--laws", default=DEFAULT_LAWS)
     scenario = load_run_scenario(args.config)
@@ -144,7 +144,7 @@ def _write_outputs(out: Path, result, laws, args) -> str:
     from exo_ilc.io import atomic_write_bytes
     from exo_ilc.report.cohort_figures import fig_cohort_cdf, fig_cohort_mismatch
     from exo_ilc.report.figures import save_figure
-    from exo_ilc.sim.cohort import percentile_table
+    from exo_ilc.studies.cohort import percentile_table
 
     rows = result.rows
     table = percentile_table(rows, laws)

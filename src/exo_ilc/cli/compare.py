@@ -65,7 +65,7 @@ def run(args) -> int:
     from exo_ilc.io import atomic_write_bytes, open_run_folder
     from exo_ilc.report.assistance import write_assistance
     from exo_ilc.report.figures import fig_compare, save_figure
-    from exo_ilc.sim.compare import compare, compare_csv, compare_iterations_csv
+    from exo_ilc.studies.compare import compare, compare_csv, compare_iterations_csv
 
     laws = common.names(args.laws, LAWS, "--laws")
     scenarios = common.names(args.scenarios, SCENARIOS, "--scenarios", DEFAULT_SCENARIOS)

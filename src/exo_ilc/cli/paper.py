@@ -94,7 +94,7 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed arguments.
     """
-    from exo_ilc.jobs import paper_job
+    from exo_ilc.studies.paper import paper_job
 
     outcome = paper_job(
         args.out,

@@ -40,7 +40,7 @@ def run(args) -> int:
     from exo_ilc.config.scenario import load_run_scenario
     from exo_ilc.interrupt import deferred_signals, received
     from exo_ilc.io import atomic_write_bytes, open_run_folder
-    from exo_ilc.sim.study import ambiguity_study, study_csv, study_markdown
+    from exo_ilc.studies.study import ambiguity_study, study_csv, study_markdown
 
     scenario = load_run_scenario(
         args.config, args.iterations, args.engine, common.arm_override(args)

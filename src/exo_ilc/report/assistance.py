@@ -150,7 +150,7 @@ def write_assistance(results, out: str | Path, band: float = DEFAULT_BAND) -> li
     Parameters
     ----------
     results : list of CaseResult
-        What :func:`exo_ilc.sim.compare.compare` returns.
+        What :func:`exo_ilc.studies.compare.compare` returns.
     out : path-like
         Output folder (exists).
     band : float

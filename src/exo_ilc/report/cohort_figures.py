@@ -3,7 +3,7 @@
 * :func:`fig_cohort_cdf` -- the cumulative distribution of trials to tolerance, per law;
 * :func:`fig_cohort_mismatch` -- each patient's final error against the mismatch of the
   nominal model (the gain mismatch of the computed-torque loop,
-  :func:`exo_ilc.sim.cohort.gain_mismatch`), per law.
+  :func:`exo_ilc.studies.cohort.gain_mismatch`), per law.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def fig_cohort_cdf(rows: Sequence[dict], laws: Sequence[str], iterations: int) -
     Parameters
     ----------
     rows : sequence of dict
-        Rows of cohort.csv (:func:`exo_ilc.sim.cohort.read_cohort_csv` or the task results).
+        Rows of cohort.csv (:func:`exo_ilc.studies.cohort.read_cohort_csv` or the task results).
     laws : sequence of str
     iterations : int
         K, the right end of the axis (patients that never reach the tolerance keep the curve

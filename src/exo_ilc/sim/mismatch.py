@@ -2,7 +2,7 @@
 
 Both compare the nominal model with the patient's true arm along a reference (Pinocchio's
 RNEA and CRBA on each); a cohort reports them beside each patient's learning
-(:mod:`exo_ilc.sim.cohort`).
+(:mod:`exo_ilc.studies.cohort`).
 """
 
 from __future__ import annotations

@@ -1,9 +1,14 @@
-"""The main job: the paper's scenario on both plants, with every output in one folder."""
+"""The main job: the paper's scenario on both plants, with every output in one folder.
+
+:func:`run_scenario` runs the scenario's learning loop on each of its plants, each set up by
+:func:`exo_ilc.sim.setup.setup_run` (the one run assembly) from arms built once and shared;
+:func:`paper_job` writes the figures, tables, trajectories and playback of such a run.
+"""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,12 +31,77 @@ from exo_ilc.report.figures import (
     save_figure,
 )
 from exo_ilc.report.metrics import metrics_csv, run_json, summary_markdown
-from exo_ilc.sim.experiment import ScenarioResult, run_scenario
+from exo_ilc.sim.learning import LearningRun
+from exo_ilc.sim.setup import ScenarioArms, build_arms, setup_run
 
-__all__ = ["paper_job", "write_outputs", "TRAJECTORIES", "PLAYBACK", "JobOutcome"]
+__all__ = [
+    "paper_job",
+    "write_outputs",
+    "run_scenario",
+    "ScenarioResult",
+    "TRAJECTORIES",
+    "PLAYBACK",
+    "JobOutcome",
+]
 
 #: The offline meshcat playback written beside the figures.
 PLAYBACK = "playback.html"
+
+
+@dataclass
+class ScenarioResult:
+    """Runs of every plant of a scenario, with their wall-clock times (s).
+
+    Attributes
+    ----------
+    runs : dict of str to LearningRun
+        The run of each plant, by plant name.
+    seconds : dict of str to float
+        Wall-clock time of each run (s).
+    arms : ScenarioArms or None
+        The arms the plants were built from.
+    """
+
+    runs: dict[str, LearningRun] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+    arms: ScenarioArms | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether the user stopped a run."""
+        return any(r.interrupted for r in self.runs.values())
+
+
+def run_scenario(scenario: Scenario, workdir: str | Path, progress: bool = True) -> ScenarioResult:
+    """Run the scenario's learning loop on each of its plants.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workdir : path-like
+        Where the generated URDF files go (the paper job's playback shows them).
+    progress : bool
+        Progress bars in the terminal.
+
+    Returns
+    -------
+    ScenarioResult
+        Stops after the first plant whose run the user interrupted (Ctrl-C), keeping it.
+    """
+    arms = build_arms(scenario, workdir)  # files: playback shows these URDFs
+    result = ScenarioResult(arms=arms)
+    for name in scenario.config["run"]["plants"]:
+        run = setup_run(scenario, name, arms=arms)
+        start = time.perf_counter()
+        result.runs[name] = run.run(
+            scenario.iterations,
+            keep=scenario.config["run"]["keep_iterations"],
+            progress=f"{name} plant" if progress else False,
+        )
+        result.seconds[name] = time.perf_counter() - start
+        if result.interrupted:
+            break
+    return result
 
 
 @dataclass

@@ -37,7 +37,8 @@ def windup(
     windup_<mode>.json, case by case."""
     from exo_ilc.control.registry import LAWS
     from exo_ilc.io import atomic_write_bytes
-    from exo_ilc.studies.compare import compare_csv, compare_iterations_csv, run_case
+    from exo_ilc.studies.cases import run_case
+    from exo_ilc.studies.compare import compare_csv, compare_iterations_csv
 
     names = laws.split(",") if laws else [x for x in LAWS if x != "constrained_norm_optimal"]
     summary, done = {}, []

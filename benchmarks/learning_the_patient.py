@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from exo_ilc.io import atomic_write_bytes  # noqa: E402
-from exo_ilc.studies.cases import run_patient_case  # noqa: E402
+from exo_ilc.studies.cases import run_case  # noqa: E402
 
 TOL = 1e-3
 SCENARIOS = ("mass_mismatch", "length_mismatch", "combined_mismatch", "mismatch_noise")
@@ -67,7 +67,7 @@ def _true_parameters(arms, ident):
 def run_one(case):
     label, scenario, law, override, iterations = case
     start = time.perf_counter()
-    res = run_patient_case(scenario, law, iterations, seed=0, override=override)
+    res = run_case(law, scenario, iterations, seed=0, override=override, models=True)
     seconds = time.perf_counter() - start
     run = res.run
     out = {

@@ -10,7 +10,8 @@ import pytest
 
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS as SCENARIOS
 from exo_ilc.config.scenario import load_scenario
-from exo_ilc.studies.compare import COMPARE_COLUMNS, compare, compare_csv, run_case
+from exo_ilc.studies.cases import run_case
+from exo_ilc.studies.compare import COMPARE_COLUMNS, compare, compare_csv
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 

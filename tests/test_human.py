@@ -31,7 +31,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.providers import law_providers
 from exo_ilc.sim.setup import build_arms, build_plant, learning_options
 from exo_ilc.sim.setup import scenario_law as build_law
-from exo_ilc.studies.compare import CaseResult
+from exo_ilc.studies.cases import Case
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +156,7 @@ def test_efforts_and_csv(short):
     m = assistance_metrics(run)
     pairs = zip(run.effort["robot"], run.effort["patient"], strict=True)
     np.testing.assert_allclose(m["robot_share"], [robot_share(r, p) for r, p in pairs])
-    text = assistance_csv([CaseResult("aan_forgetting", "recovering", "nonlinear", run)])
+    text = assistance_csv([Case("aan_forgetting", "recovering", "nonlinear", run)])
     lines = text.splitlines()
     assert lines[0] == ",".join(ASSISTANCE_COLUMNS)
     assert lines[0] == (

@@ -13,7 +13,7 @@ import pytest
 from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.control.newton import NewtonILC
 from exo_ilc.sim.patient_model import PatientModel, PatientModelOptions
-from exo_ilc.studies.cases import run_patient_case
+from exo_ilc.studies.cases import run_case
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.002}}
 #: With measurement noise the samples matter: the noisy case keeps the paper's 1 ms.
@@ -38,7 +38,7 @@ def test_newton_ilc_reaches_the_tolerance(scenario, trial, bound):
     """Every joint within 5e-5 rad by trial 3 (1e-3 by trial 5 with measurement noise), from
     trial-1 errors of 0.1-0.5 rad; norm-optimal ILC on the nominal model is far from it."""
     short = SHORT_NOISY if scenario == "mismatch_noise" else SHORT
-    case = run_patient_case(scenario, "newton_ilc", trial, seed=0, override=short)
+    case = run_case("newton_ilc", scenario, trial, seed=0, override=short, models=True)
     err = case.run.records["max_abs_error"]
     assert case.run.stopped is None
     assert err[0].max() > 0.05  # the mismatch is real
@@ -48,12 +48,14 @@ def test_newton_ilc_reaches_the_tolerance(scenario, trial, bound):
 
 
 def test_norm_optimal_on_the_nominal_model_is_far_from_it():
-    case = run_patient_case("mass_mismatch", "norm_optimal", 3, seed=0, override=SHORT)
+    case = run_case("norm_optimal", "mass_mismatch", 3, seed=0, override=SHORT, models=True)
     assert case.run.records["max_abs_error"][2].max() > 10 * TOL
 
 
 def test_adaptive_computed_torque_hands_the_identified_arm_to_the_plant():
-    case = run_patient_case("mass_mismatch", "newton_ilc_adaptive_ct", 3, seed=0, override=SHORT)
+    case = run_case(
+        "newton_ilc_adaptive_ct", "mass_mismatch", 3, seed=0, override=SHORT, models=True
+    )
     err = case.run.records["max_abs_error"]
     assert err[2].max() < RIGID, err
     # The plant's controller model is now the identified arm (not the nominal one): its
@@ -172,7 +174,7 @@ def test_the_large_first_correction_starts_from_the_models_inverse():
     from the identified model's inverse along the reference, trial 3 is within 1e-3 rad.
     5 s trials (the slow excursion is what makes it hard) at 10 ms, for speed."""
     override = {"run": {"duration": 5.0, "dt": 0.01}, "nonlinear": {"patient_mass_factor": 0.8}}
-    case = run_patient_case("mass_mismatch", "newton_ilc", 3, seed=0, override=override)
+    case = run_case("newton_ilc", "mass_mismatch", 3, seed=0, override=override, models=True)
     err = case.run.records["max_abs_error"].max(axis=1)
     assert case.run.stopped is None
     assert err[1] > 1.0  # the excursion is real
@@ -267,7 +269,7 @@ def test_a_voluntary_patient_torque_is_not_fitted_as_the_arm():
     disturbance and the run converges (with the fits used it left the state bound at
     trial 5). 10 ms samples, for speed."""
     override = {"run": {"duration": 5.0, "dt": 0.01}}
-    case = run_patient_case("recovering", "newton_ilc", 6, seed=0, override=override)
+    case = run_case("newton_ilc", "recovering", 6, seed=0, override=override, models=True)
     err = case.run.records["max_abs_error"].max(axis=1)
     assert case.run.stopped is None, case.run.stopped
     assert case.provider.rejected == [2, 3, 4, 5, 6]
@@ -280,7 +282,7 @@ def test_an_identified_arm_that_fails_to_predict_the_next_trial_loses_trust():
     torque fits as an arm (relative residuals below 1, below the prior's), and the error
     grows from trial 3 on. When it has grown by more than 2 and is above 1e-2 rad (trial
     5), the provider goes back to the prior arm and the run converges again."""
-    case = run_patient_case("recovering", "newton_ilc", 8, seed=0, override=SHORT)
+    case = run_case("newton_ilc", "recovering", 8, seed=0, override=SHORT, models=True)
     err = case.run.records["max_abs_error"].max(axis=1)
     assert case.run.stopped is None, case.run.stopped
     assert case.provider.distrusted_at == 5

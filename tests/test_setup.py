@@ -13,7 +13,7 @@ from exo_ilc.control.wrappers import AntiWindup, Forgetting
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.sim.learning import StopReason
 from exo_ilc.sim.setup import setup_run
-from exo_ilc.studies.compare import run_case
+from exo_ilc.studies.cases import run_case
 from tests.support.robots import four_joint_urdf
 
 SHORT = {"run": {"duration": 1.0, "dt": 0.004}}

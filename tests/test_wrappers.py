@@ -183,7 +183,7 @@ def test_no_windup_on_fatigue_for_norm_optimal():
     # falling 3 % a trial), 50 trials of the 5 s motion: its elbow feedforward grew 57 %
     # over trials 25-50 (trial 50 against trials 1-10); with the torque-space hold it does
     # not grow on any joint (measured ratios 0.91, 0.28, 0.11).
-    from exo_ilc.studies.compare import run_case
+    from exo_ilc.studies.cases import run_case
 
     run = run_case("norm_optimal", "fatigue", 50).run
     assert run.stopped is None

@@ -149,7 +149,7 @@ def write_assistance(results, out: str | Path, band: float = DEFAULT_BAND) -> li
 
     Parameters
     ----------
-    results : list of CaseResult
+    results : list of Case
         What :func:`exo_ilc.studies.compare.compare` returns.
     out : path-like
         Output folder (exists).

@@ -1,13 +1,15 @@
-"""One robustness scenario learned by one law, with what the law learned: a patient case.
+"""A case: one law learning on one robustness scenario, set up by the one run assembly.
 
-The studies of learning the patient (``benchmarks/learning_the_patient.py``, notebook 06,
-``docs/learning-the-patient.md``) run such cases; each is set up by
-:func:`exo_ilc.sim.setup.setup_run` like every other run.
+``exo-ilc compare`` runs every law on every scenario as cases (:mod:`exo_ilc.studies.compare`,
+in workers); the studies of learning the patient (``benchmarks/learning_the_patient.py``,
+notebook 06, ``docs/learning-the-patient.md``) run cases and look at what the law learned
+(``models=True``). Each is set up by :func:`exo_ilc.sim.setup.setup_run` like every run.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from exo_ilc.config.robustness import case_scenario
 from exo_ilc.config.scenario import Scenario, load_scenario
@@ -16,25 +18,32 @@ from exo_ilc.sim.learning import LearningRun
 from exo_ilc.sim.patient_model import PatientModel
 from exo_ilc.sim.setup import ScenarioArms, setup_run
 
-__all__ = ["PatientCase", "run_patient_case", "learned_model"]
+__all__ = ["Case", "run_case", "learned_model"]
 
 
 @dataclass
-class PatientCase:
-    """One learned case: the run, the provider (identification history) and the arms.
+class Case:
+    """One law on one scenario: its run and, when asked for, what it learned and the arms.
 
     Attributes
     ----------
+    law, scenario, plant : str
+        Names of the law, the scenario and the plant.
     run : LearningRun
+        The learning run.
     provider : PatientModel or None
-        None for laws that learn no model.
-    arms : ScenarioArms
-        The nominal arm and the true patient.
+        The patient model the law learned (identification history); None for laws that
+        learn no model, and unless :func:`run_case` was asked for ``models``.
+    arms : ScenarioArms or None
+        The nominal arm and the true patient (with ``models`` only).
     """
 
+    law: str
+    scenario: str
+    plant: str
     run: LearningRun
-    provider: PatientModel | None
-    arms: ScenarioArms
+    provider: PatientModel | None = None
+    arms: ScenarioArms | None = None
 
 
 def learned_model(law: LearningLaw) -> PatientModel | None:
@@ -54,45 +63,68 @@ def learned_model(law: LearningLaw) -> PatientModel | None:
     return None if law is None else law.model_for
 
 
-def run_patient_case(
-    scenario_name: str,
-    law: str = "newton_ilc",
-    iterations: int = 6,
+def run_case(
+    law: str,
+    scenario: str,
+    iterations: int,
     seed: int = 0,
     config: dict | None = None,
+    workdir: str | None = None,
+    anti_windup: str | None = None,
+    base_dir: str | None = None,
+    *,
     override: dict | None = None,
-    progress: bool = False,
     params: dict | None = None,
-) -> PatientCase:
-    """One robustness scenario learned by a registered law.
+    progress: bool = False,
+    models: bool = False,
+) -> Case:
+    """Run one registered law on one robustness scenario (picklable arguments, for a worker).
 
     Parameters
     ----------
-    scenario_name : str
-        One of :data:`exo_ilc.config.robustness.SCENARIOS` (nonlinear ones for the laws
-        that learn the patient).
     law : str
-        A registered law, e.g. ``"newton_ilc"``, ``"newton_ilc_adaptive_ct"``, or
-        ``"norm_optimal"`` on the nominal model for contrast.
+        A registered law, e.g. ``"pd_type"``, ``"newton_ilc"``.
+    scenario : str
+        One of :data:`exo_ilc.config.robustness.SCENARIOS`.
     iterations : int
+        Trials.
     seed : int
+        Seed of the random scenarios.
     config : dict, optional
-        The user's scenario (default the paper's).
+        The user's scenario configuration (default the paper's); never modified.
+    workdir : str, optional
+        Folder to write the arms' URDF files into; by default they are built in memory.
+    anti_windup : {"freeze", "project", "off"}, optional
+        Override of the scenario's ``[nonlinear] anti_windup`` (acts where it saturates).
+    base_dir : str, optional
+        Folder the configuration's relative file names (reference, URDF) are resolved from:
+        the scenario file's, wherever the worker runs.
     override : dict, optional
         Scenario keys set on top of the robustness scenario (e.g. another mismatch, or a
         shorter ``run.duration``); validated like a scenario file.
-    progress : bool
     params : dict, optional
-        The law's gains (its defaults where omitted).
+        The law's gains; default the scenario's ``[law.params]`` for the scenario's own law,
+        the law's defaults for any other.
+    progress : bool
+        A progress bar in the terminal.
+    models : bool
+        Keep the learned patient model and the arms in the case (in this process: they
+        are not sent back from a worker).
 
     Returns
     -------
-    PatientCase
+    Case
     """
-    base = Scenario(config) if config is not None else load_scenario()
-    scenario = case_scenario(base, scenario_name)
+    folder_of_files = Path(base_dir) if base_dir else None
+    base = Scenario(config, base_dir=folder_of_files) if config is not None else load_scenario()
+    case = case_scenario(base, scenario)
     if override:
-        scenario = scenario.overridden(override, f"{scenario.source} + override")
-    setup = setup_run(scenario, law=law, params=params or {}, seed=seed)
+        case = case.overridden(override, f"{case.source} + override")
+    folder = None if workdir is None else f"{workdir}/{scenario}_{law}"
+    setup = setup_run(
+        case, law=law, params=params, seed=seed, anti_windup=anti_windup, workdir=folder
+    )
     run = setup.run(iterations, progress=progress)
-    return PatientCase(run, learned_model(setup.law), setup.arms)
+    if not models:
+        return Case(law, scenario, setup.plant.name, run)
+    return Case(law, scenario, setup.plant.name, run, learned_model(setup.law), setup.arms)

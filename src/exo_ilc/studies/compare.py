@@ -3,34 +3,30 @@
 The scenarios are data (``scenarios/robustness.toml``, see :mod:`exo_ilc.config.robustness`):
 the paper's scenario (or the user's) with a patient mismatch, weak actuators, sensor noise,
 random initial offsets or a trial-varying disturbance applied. The laws come from the law
-registry (:mod:`exo_ilc.control.registry`).
+registry (:mod:`exo_ilc.control.registry`); each law on each scenario is a case
+(:func:`exo_ilc.studies.cases.run_case`).
 """
 
 from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from exo_ilc.checks import check_names
-from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS, case_scenario
-from exo_ilc.config.scenario import Scenario, load_scenario
+from exo_ilc.config.robustness import DEFAULT_SCENARIOS, SCENARIOS
 from exo_ilc.control.registry import LAWS
 from exo_ilc.parallel.runner import Task, run_tasks
 from exo_ilc.sim.learning import LearningRun
-from exo_ilc.sim.setup import setup_run
+from exo_ilc.studies.cases import Case, run_case
 
 __all__ = [
     "COMPARE_COLUMNS",
-    "run_case",
     "compare",
     "compare_csv",
     "ITERATION_COLUMNS",
     "compare_iterations_csv",
-    "CaseResult",
 ]
 
 COMPARE_COLUMNS = (
@@ -47,70 +43,6 @@ COMPARE_COLUMNS = (
 )
 
 
-@dataclass
-class CaseResult:
-    """One law on one scenario.
-
-    Attributes
-    ----------
-    law, scenario, plant : str
-        Names of the law, the scenario and the plant.
-    run : LearningRun
-        The learning run.
-    """
-
-    law: str
-    scenario: str
-    plant: str
-    run: LearningRun
-
-
-def run_case(
-    law_name: str,
-    scenario_name: str,
-    iterations: int,
-    seed: int = 0,
-    config: dict | None = None,
-    workdir: str | None = None,
-    anti_windup: str | None = None,
-    base_dir: str | None = None,
-) -> CaseResult:
-    """Run one law on one robustness scenario (picklable arguments, for a worker).
-
-    Parameters
-    ----------
-    law_name : str
-        A registered law.
-    scenario_name : str
-        One of :data:`SCENARIOS`.
-    iterations : int
-        Trials.
-    seed : int
-        Seed of the random scenarios.
-    config : dict, optional
-        The user's scenario configuration (default the paper's); never modified.
-    workdir : str, optional
-        Folder to write the arms' URDF files into; by default they are built in memory.
-    anti_windup : {"freeze", "project", "off"}, optional
-        Override of the scenario's ``[nonlinear] anti_windup`` (acts where it saturates).
-    base_dir : str, optional
-        Folder the configuration's relative file names (reference, URDF) are resolved from:
-        the scenario file's, wherever the worker runs.
-
-    Returns
-    -------
-    CaseResult
-    """
-    folder_of_files = Path(base_dir) if base_dir else None
-    base = Scenario(config, base_dir=folder_of_files) if config is not None else load_scenario()
-    scenario = case_scenario(base, scenario_name)
-    folder = None if workdir is None else f"{workdir}/{scenario_name}_{law_name}"
-    # The scenario's own law keeps its [law.params]; any other law runs with its defaults.
-    setup = setup_run(scenario, law=law_name, seed=seed, anti_windup=anti_windup, workdir=folder)
-    run = setup.run(iterations)
-    return CaseResult(law_name, scenario_name, setup.plant.name, run)
-
-
 def _monotonic(run: LearningRun) -> bool:
     if run.iterations < 2:
         return False
@@ -118,12 +50,12 @@ def _monotonic(run: LearningRun) -> bool:
     return bool(run.iterations > 1 and np.all(np.diff(rms) <= 1e-9 * rms[:-1]))
 
 
-def compare_csv(results: list[CaseResult], tolerance: float) -> str:
+def compare_csv(results: list[Case], tolerance: float) -> str:
     """compare.csv text: one row per case, columns :data:`COMPARE_COLUMNS`.
 
     Parameters
     ----------
-    results : list of CaseResult
+    results : list of Case
     tolerance : float
         rad, for the iterations-to-tolerance columns.
 
@@ -155,7 +87,7 @@ def compare_csv(results: list[CaseResult], tolerance: float) -> str:
     return buf.getvalue()
 
 
-def _interrupted(result: CaseResult) -> bool:
+def _interrupted(result: Case) -> bool:
     return result.run.interrupted
 
 
@@ -173,7 +105,7 @@ ITERATION_COLUMNS = (
 )
 
 
-def compare_iterations_csv(results: list[CaseResult]) -> str:
+def compare_iterations_csv(results: list[Case]) -> str:
     """compare_iterations.csv text: one row per law, scenario, iteration and joint.
 
     Per law, scenario, iteration (1-based) and joint (1-based): the max |e| (rad), max |u| and
@@ -181,7 +113,7 @@ def compare_iterations_csv(results: list[CaseResult]) -> str:
 
     Parameters
     ----------
-    results : list of CaseResult
+    results : list of Case
     """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
@@ -210,7 +142,7 @@ def compare(
     scheduler: str | None = None,
     anti_windup: str | None = None,
     base_dir: str | None = None,
-) -> list[CaseResult]:
+) -> list[Case]:
     """Run every law on every scenario, through :func:`exo_ilc.parallel.runner.run_tasks`.
 
     Parameters
@@ -225,7 +157,7 @@ def compare(
 
     Returns
     -------
-    list of CaseResult
+    list of Case
         In the order laws x scenarios. After a SIGINT or SIGTERM only the cases that ran
         (completely or up to the interruption) are returned.
     """

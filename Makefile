@@ -1,4 +1,5 @@
 # exo-ilc: `make demo` (the paper's scenario), `make test` (lint, tests, notebooks, doctests),
+# `make test-fast` (the quick tests, between edits), `make test-slow` (the tests marked slow),
 # `make docs` (the static site in site/). Each installs what it needs into .venv, quietly: pip's
 # output goes to .venv/install.log, shown only when an install fails.
 PYTHON ?= python3
@@ -14,7 +15,7 @@ QUIET := >$(LOG) 2>&1 || { echo "pip failed; the end of $(LOG):" >&2; tail -n 30
 # Where make test leaves the notebooks it executed, for make docs to reuse.
 export EXO_ILC_EXECUTED_NOTEBOOKS := $(CURDIR)/build/notebooks
 
-.PHONY: demo test docs lint format bench clean test-slow
+.PHONY: demo test docs lint format bench clean test-slow test-fast
 
 $(BIN)/python:
 	@echo "creating $(VENV)"
@@ -59,9 +60,15 @@ test: lint
 	@echo "the docstring examples"
 	@$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
 
-# The tests marked slow (the README's commands run as printed, about 10 minutes on 2 cores).
+# The tests marked slow: the README's commands run as printed, and every test over about 2 s
+# (whole runs, sessions driven through processes, the engines' contract on every robot).
 test-slow: $(STAMP)
 	@$(BIN)/python -m pytest tests -m slow
+
+# What to run between edits: every test not marked slow, browser, notebook or myo (markers in
+# pyproject.toml), no lint, no benchmarks; under 3 minutes on 2 cores.
+test-fast: $(STAMP)
+	@$(BIN)/python -m pytest tests -q -m "not slow and not browser and not notebook and not myo"
 
 # The notebooks are executed for the site unless make test left executed copies newer than
 # them and than src/ (tools/docs_site.py); --strict turns a broken link into an error.

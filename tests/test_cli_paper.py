@@ -78,6 +78,7 @@ def test_out_that_cannot_be_written_is_one_line_exit_2(cli, tmp_path, where):
     assert (tmp_path / "a_file").read_text() == "x"
 
 
+@pytest.mark.slow
 def test_out_on_a_full_disk_or_read_only_is_one_line_exit_2(cli, tmp_path, full_disk, small_run):
     """paper --out and play --html on a full disk: one line, exit 2; the earlier file is
     intact and no temporary file is left."""
@@ -174,6 +175,7 @@ def _start_paper(tmp_path, mode="observe"):
     return proc, out, flag
 
 
+@pytest.mark.slow
 def test_sigterm_keeps_what_was_done_and_exits_143(tmp_path):
     """SIGTERM after an iteration: the outputs hold the iterations done, one line, exit 143."""
     proc, out, flag = _start_paper(tmp_path)
@@ -187,6 +189,7 @@ def test_sigterm_keeps_what_was_done_and_exits_143(tmp_path):
     _check_complete_run(out, lambda n: 0 < n < 3 * 100000)
 
 
+@pytest.mark.slow
 def test_a_signal_outside_the_trial_keeps_the_completed_iterations(tmp_path):
     """A signal in the law's update (outside the trial) keeps the iterations completed."""
     proc, out, _ = _start_paper(tmp_path, mode="in-update")
@@ -200,6 +203,7 @@ def test_a_signal_outside_the_trial_keeps_the_completed_iterations(tmp_path):
     assert run["stopped"]["nonlinear"] == "interrupted by the user during iteration 2"
 
 
+@pytest.mark.slow
 def test_a_second_signal_while_writing_does_not_corrupt_the_outputs(tmp_path):
     """More signals while the outputs are written: the first decides, no traceback, and the
     outputs are complete."""

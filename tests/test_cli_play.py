@@ -56,6 +56,7 @@ def run_dir(tmp_path_factory):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_port_0_serves_on_a_free_port_it_prints_and_a_signal_stops_it(run_dir, sig):
     proc = subprocess.Popen(
         [EXO_ILC, "play", str(run_dir), "--serve", "--port", "0"],

@@ -1,9 +1,12 @@
 """``exo-ilc play --html``: a page that cannot be written is one line, exit 2, nothing replaced."""
 
+import pytest
+
 from tests.support.cli import assert_one_line
 from tests.support.outputs import places
 
 
+@pytest.mark.slow
 def test_play_html_into_bad_places_is_one_line_exit_2(cli, tmp_path, read_only, small_run):
     """--html on a folder, under a file, in /proc or in a read-only folder: one line, exit 2;
     the earlier files are intact (and paper --out in the read-only folder names it)."""

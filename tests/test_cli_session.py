@@ -72,7 +72,8 @@ def test_add_help_documents_its_exit_codes(capsys):
 )
 def test_watch_numeric_options_are_finite_and_in_range(capsys, work, option, value):
     proc = run_cli(capsys, "session", "watch", work / "S", "--inbox", work, "--once", option, value)
-    assert_one_line(proc, f"argument {option}: {value} is outside")
+    complaint = "is not finite" if value in ("inf", "nan") else "is outside"
+    assert_one_line(proc, f"argument {option}: {value} {complaint}")
     assert _files(work / "S") == []
 
 
@@ -85,7 +86,7 @@ def test_watch_settle_nan_is_refused_at_once(work):
         timeout=60,
         env=cli_env(),
     )
-    assert_one_line(proc, "argument --settle: nan is outside [0, 86400]")
+    assert_one_line(proc, "argument --settle: nan is not finite")
 
 
 def _watch(work, *extra) -> subprocess.Popen:
@@ -102,6 +103,7 @@ def _watch(work, *extra) -> subprocess.Popen:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.slow
 def test_watch_stopped_by_a_signal_says_so_and_exits_128_plus_it(work, sig):
     proc = _watch(work)
     try:
@@ -117,6 +119,7 @@ def test_watch_stopped_by_a_signal_says_so_and_exits_128_plus_it(work, sig):
     assert line.endswith("handled are in the session; the others stay in the inbox")
 
 
+@pytest.mark.slow
 def test_watch_into_a_closed_pipe_stops_after_the_current_file(work):
     """`watch --once | head -1` added one file and exited 0 without a word."""
     inbox = work / "inbox"
@@ -141,6 +144,7 @@ def test_watch_into_a_closed_pipe_stops_after_the_current_file(work):
     assert 1 <= len(added) < TRIALS and added == [f"t{k}.csv" for k in range(len(added))]
 
 
+@pytest.mark.slow
 def test_sigterm_during_add_finishes_the_trials_and_says_so(work):
     trials = [str(work / f"t{k}.csv") for k in range(TRIALS)]
     proc = subprocess.Popen(

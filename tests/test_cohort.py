@@ -217,6 +217,8 @@ def test_serial_cohort_csv(serial_cohort):
 
 
 @pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.dask
+@pytest.mark.slow
 def test_local_cluster_gives_the_serial_csv(serial_cohort, tmp_path, workers):
     config, serial = serial_cohort
     kw = dict(iterations=4, seed=11, workers=workers, progress=False, config=config)
@@ -249,6 +251,7 @@ def test_a_failing_task_is_reported_and_the_others_go_on(tmp_path):
     assert failure.error.startswith("ExoIlcInputError: body mass")
 
 
+@pytest.mark.slow
 def test_cli_error_is_one_line(tmp_path):
     bad = run_cli("cohort", "--patients", 2, "--out", tmp_path / "x", "--laws", "nope")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope" in bad.stderr

@@ -76,6 +76,7 @@ def test_compare_table(short_config, tmp_path):
         assert float(r[6]) >= 0 and float(r[8]) > 0
 
 
+@pytest.mark.slow
 def test_compare_cli_rejects_unknown_names(tmp_path):
     proc = subprocess.run(
         [EXO_ILC, "compare", "--out", str(tmp_path), "--laws", "sgn_pdd2,magic"],

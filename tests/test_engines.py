@@ -51,6 +51,7 @@ class EngineContract:
     def pair(self, case):  # pragma: no cover - every subclass defines it
         raise NotImplementedError
 
+    @pytest.mark.slow
     def test_fast_agrees_with_reference(self, case):
         fast, ref = self.pair(case)
         assert fast.keys() == ref.keys()

@@ -180,6 +180,7 @@ def test_patient_needs_the_nonlinear_plant():
         options["patient"].start(plant, ref)
 
 
+@pytest.mark.slow
 def test_compare_cli_writes_assistance_csv(tmp_path):
     import subprocess
     import sys

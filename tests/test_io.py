@@ -3,7 +3,10 @@
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_io_does_not_import_the_upper_layers():
     """Importing exo_ilc.io (and the scene) loads no study and no session."""
     code = (

@@ -75,6 +75,7 @@ def test_headerless_file_with_other_columns_is_refused_with_one_line(tmp_path):
         read_reference_file(path)
 
 
+@pytest.mark.slow
 def test_a_table_over_a_million_samples_is_refused_before_parsing(tmp_path):
     path = tmp_path / "long.csv"
     n = 1_200_000

@@ -3,12 +3,14 @@
 import json
 
 import numpy as np
+import pytest
 
 from exo_ilc.studies.paper import PLAYBACK, paper_job
 from tests.support.outputs import SHORT
 from tests.support.sessions import REPO
 
 
+@pytest.mark.slow
 def test_a_scenario_with_its_own_urdf_finishes_the_run(tmp_path):
     """`[arm] urdf = FILE` outside --out: run.json, trajectories and playback are written."""
     urdf = REPO / "urdf" / "exo_arm.urdf"
@@ -23,6 +25,7 @@ def test_a_scenario_with_its_own_urdf_finishes_the_run(tmp_path):
     assert (out / PLAYBACK).stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_reusing_out_replaces_the_previous_run_completely(tmp_path):
     """A rerun into the same folder removes the previous run's files (figures of a plant no
     longer run included) and leaves files that are not the run's alone."""

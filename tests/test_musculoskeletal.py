@@ -17,6 +17,9 @@ from exo_ilc.reference import Reference
 from exo_ilc.sim.myo.mapping import ShoulderMapping, _exo_rotation
 from exo_ilc.sim.myo.model import MyoOptions
 
+#: MyoSuite's arm (MuJoCo) in every test here.
+pytestmark = pytest.mark.myo
+
 STIFF = PDFeedback(np.array([2500.0] * 3), np.array([100.0] * 3))
 
 

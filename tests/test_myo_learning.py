@@ -12,6 +12,9 @@ from exo_ilc.reference import Reference
 from exo_ilc.sim.patient_model import PatientModelOptions
 from exo_ilc.sim.providers import law_providers
 
+#: MyoSuite's arm (MuJoCo) in every test here.
+pytestmark = pytest.mark.myo
+
 STIFF = PDFeedback(np.full(3, 2500.0), np.full(3, 100.0))
 
 

@@ -60,6 +60,7 @@ def untuned(request):
     return request.param, nominal, nominal.with_scaled_masses(1.2), ref, gains(nominal.nq)
 
 
+@pytest.mark.slow
 def test_untuned_robot_engines_agree_with_each_other_and_the_reference(untuned):
     name, nominal, patient, ref, fb = untuned
     u_ff = 0.5 * np.sin(2 * np.pi * ref.t)[:, None] * np.ones(nominal.nq)

@@ -34,6 +34,7 @@ RIGID = 5e-5
         ("mismatch_noise", 5, TOL),  # 3.8e-4 measured: the noise sets the floor
     ],
 )
+@pytest.mark.slow
 def test_newton_ilc_reaches_the_tolerance(scenario, trial, bound):
     """Every joint within 5e-5 rad by trial 3 (1e-3 by trial 5 with measurement noise), from
     trial-1 errors of 0.1-0.5 rad; norm-optimal ILC on the nominal model is far from it."""
@@ -277,6 +278,7 @@ def test_a_voluntary_patient_torque_is_not_fitted_as_the_arm():
     assert err[-1] < 0.1 * err[0], err
 
 
+@pytest.mark.slow
 def test_an_identified_arm_that_fails_to_predict_the_next_trial_loses_trust():
     """`recovering` on 1 s trials: the motions differ enough that the patient's changing
     torque fits as an arm (relative residuals below 1, below the prior's), and the error
@@ -428,6 +430,7 @@ def test_the_constrained_step_keeps_the_torques_and_is_the_dense_qps_optimum():
     assert mu.min() >= -1e-8 * np.abs(mu).max()
 
 
+@pytest.mark.slow
 def test_limit_aware_newton_ilc_stays_within_the_limits_on_the_real_arm():
     """1 s at 4 ms on the real arm, limits at 80 % of what the motion needs (margin 0.98):
     the limit-aware law clips only in trial 1 (no feedforward yet) and settles in one

@@ -67,6 +67,7 @@ def test_every_notebook_is_found():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+@pytest.mark.notebook
 def test_notebook_executes_and_shows_its_figures(path, tmp_path, monkeypatch):
     before = sorted(p.name for p in NOTEBOOK_DIR.iterdir())
     monkeypatch.setenv("TMPDIR", str(tmp_path))  # the kernel's tempfile folders land here

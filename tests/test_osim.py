@@ -75,6 +75,7 @@ def test_the_urdf_mass_matrix_equals_opensims(chosen, tmp_path):
     assert arm.model.lowerPositionLimit[-1] == lo and arm.model.upperPositionLimit[-1] == hi
 
 
+@pytest.mark.slow
 def test_the_command_writes_a_urdf_the_other_commands_load(tmp_path):
     out = tmp_path / "lab" / "arm.urdf"
     run = subprocess.run(

@@ -32,6 +32,7 @@ def test_default_options_meet_the_papers_claim(linearized_default):
     assert np.all(err[50:].max(axis=0) < 5e-3)
 
 
+@pytest.mark.slow
 def test_job_writes_every_output(tmp_path):
     out = paper_job(tmp_path / "run", iterations=3, progress=False)
     run_dir = tmp_path / "run"
@@ -76,6 +77,7 @@ def _cli(*args):
         (["paper"], "required"),
     ],
 )
+@pytest.mark.slow
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, needle):
     (tmp_path / "bad.toml").write_text('[law]\nbse = "total"\n')
     proc = _cli(*[a.format(tmp=tmp_path) for a in args])
@@ -111,6 +113,7 @@ def test_option_study_runs_every_combination(tmp_path):
     assert "| base | total |" in text and "Default combination" in text
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_what_was_done(tmp_path):
     """SIGINT during the nonlinear run: exit 130, and the outputs hold the iterations done.
 
@@ -159,6 +162,7 @@ def test_ctrl_c_keeps_what_was_done(tmp_path):
     assert "STOPPED EARLY" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
     """--engine sets nonlinear.engine (recorded in run.json) and the two engines give the
     same errors (the compiled kernels are checked against Pinocchio in test_compiled_kernels.py)."""
@@ -179,6 +183,7 @@ def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
     np.testing.assert_allclose(rows["compiled"], rows["pinocchio"], rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_run_json_records_the_reference_that_ran(tmp_path):
     """A 4 s reference file: run.json says 4 s (run.duration is the quintic's 5 s)."""
     from exo_ilc.reference import Reference

@@ -16,6 +16,7 @@ from tests.support.robots import ARM_URDF, ROBOTS
 
 
 @pytest.mark.parametrize("name", ["exo_arm", "ur5"])
+@pytest.mark.slow
 def test_dynamics_along_a_trajectory_equal_per_sample_calls(name):
     model = pin.buildModelFromUrdf(str(ROBOTS[name]))
     data = model.createData()

@@ -25,6 +25,9 @@ from exo_ilc.sim.patients import VirtualPatient, draw_patients
 from exo_ilc.studies.cohort import CohortSettings, cohort_tasks, run_cohort
 from exo_ilc.studies.compare import compare
 
+#: Every test here talks to a Dask scheduler (a real cluster, or a stand-in that is not).
+pytestmark = pytest.mark.dask
+
 SRC = Path(__file__).resolve().parents[1] / "src"
 BIN = Path(sys.executable).parent
 LAWS = ("pd_type", "norm_optimal")
@@ -162,6 +165,7 @@ def _computed(stdout: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
+@pytest.mark.slow
 def test_failing_task_on_the_cluster_is_reported(cluster, reference):
     _, config, _ = reference
     good = draw_patients(1, seed=0)[0]
@@ -173,6 +177,7 @@ def test_failing_task_on_the_cluster_is_reported(cluster, reference):
     assert failure.label == "patient 1, law pd_type" and "body mass" in failure.error
 
 
+@pytest.mark.slow
 def test_compare_runs_on_the_cluster(cluster):
     kw = dict(laws=("pd_type", "norm_optimal"), scenarios=("nominal",), iterations=3)
     serial = compare(**kw, workers=1, progress=False)
@@ -182,6 +187,7 @@ def test_compare_runs_on_the_cluster(cluster):
         assert np.array_equal(a.run.records["max_abs_error"], b.run.records["max_abs_error"])
 
 
+@pytest.mark.slow
 def test_study_runs_on_the_cluster(cluster):
     from exo_ilc.studies.study import ambiguity_study
 
@@ -191,6 +197,7 @@ def test_study_runs_on_the_cluster(cluster):
     assert ambiguity_study(scenario, progress=False, scheduler=cluster.address) == serial
 
 
+@pytest.mark.slow
 def test_scheduler_option_gives_the_serial_csv_even_when_a_worker_is_killed(
     cluster, reference, tmp_path
 ):
@@ -226,6 +233,7 @@ def test_scheduler_option_gives_the_serial_csv_even_when_a_worker_is_killed(
         _stop(run, signal.SIGKILL)
 
 
+@pytest.mark.slow
 def test_sigterm_stops_a_local_cluster_run_and_resume_does_the_rest(cluster, reference, tmp_path):
     config, _, csv = reference
     run = _start_cli(tmp_path, config, "--workers", 2)
@@ -278,6 +286,7 @@ def http_server():
         server.server_close()
 
 
+@pytest.mark.slow
 def test_probe_gives_up_on_a_server_that_is_not_dask(http_server):
     from exo_ilc.errors import ExoIlcInputError
     from exo_ilc.parallel.runner import probe_scheduler
@@ -288,6 +297,7 @@ def test_probe_gives_up_on_a_server_that_is_not_dask(http_server):
     assert time.monotonic() - start < 10
 
 
+@pytest.mark.slow
 def test_scheduler_that_is_not_dask_is_one_line_exit_2_within_seconds(http_server, tmp_path):
     """It hung for minutes, then ran on serial."""
     start = time.monotonic()
@@ -316,6 +326,7 @@ def test_scheduler_that_is_not_dask_is_one_line_exit_2_within_seconds(http_serve
         ("tcp://:8786", "'tcp://:8786': expected one like"),
     ],
 )
+@pytest.mark.slow
 def test_bad_scheduler_addresses_are_one_line_exit_2(capsys, tmp_path, address, needle):
     from exo_ilc.cli import main
 
@@ -326,6 +337,7 @@ def test_bad_scheduler_addresses_are_one_line_exit_2(capsys, tmp_path, address, 
     assert not (tmp_path / "D").exists()
 
 
+@pytest.mark.slow
 def test_run_tasks_refuses_a_scheduler_that_is_not_dask(http_server):
     from exo_ilc.errors import ExoIlcInputError
 

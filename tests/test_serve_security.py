@@ -86,6 +86,7 @@ def exclude(port, doc, Host=None, **headers):  # noqa: N803 - the header's name
     return request(port, "POST", "/api/exclude", body, headers, host=Host)
 
 
+@pytest.mark.slow
 def test_the_page_and_the_api_answer_only_to_their_own_host(server):
     s, port, _, _ = server
     for host in ("attacker.example", f"attacker.example:{port}", f"127.0.0.1:{port + 1}", ""):
@@ -181,6 +182,7 @@ def _threads(pid: int) -> int:
         return int(next(line for line in f if line.startswith("Threads")).split()[1])
 
 
+@pytest.mark.slow
 def test_idle_connections_are_closed_and_bounded(server):
     _, port, proc, _ = server
     before = _threads(proc.pid)
@@ -197,6 +199,7 @@ def test_idle_connections_are_closed_and_bounded(server):
             c.close()
 
 
+@pytest.mark.slow
 def test_a_client_that_trickles_its_headers_is_cut_off(server):
     """A byte every 0.5 s never trips the silence timeout; the deadline ends it."""
     _, port, _, _ = server
@@ -258,6 +261,7 @@ class _Attacker(BaseHTTPRequestHandler):
         self.wfile.write(body)
 
 
+@pytest.mark.browser
 def test_another_sites_page_cannot_exclude_a_trial_in_the_browser(server, tmp_path):
     """A cross-site form post and a no-cors fetch, then a fetch under a rebinding name."""
     s, port, _, _ = server
@@ -301,6 +305,7 @@ window.done = 1;
         evil.server_close()
 
 
+@pytest.mark.slow
 def test_a_server_on_every_interface_warns_in_one_line_and_still_refuses_names(tmp_path):
     """--host 0.0.0.0: reachable by the machine's addresses (any IP literal as Host), never
     by a DNS name; the console says so in one line, no Python warning."""

@@ -269,6 +269,7 @@ def test_bad_trials_refused_session_unchanged(session, tmp_path, capsys):
     assert tree_digest(session.root) == before
 
 
+@pytest.mark.slow
 def test_refusal_through_a_real_process(session, tmp_path):
     bad = tmp_path / "garbage.csv"
     bad.write_bytes(b"t,q1,q2,q3\n0,0,0,0\n\x00\x01\x02")
@@ -341,6 +342,7 @@ def test_status_cli_json_and_figure(session, tmp_path, capsys):
     assert "| 1 | a.csv |" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_busy_session_waits_then_says_so(session, tmp_path):
     import fcntl
 
@@ -360,6 +362,7 @@ def test_busy_session_waits_then_says_so(session, tmp_path):
     assert session.status().trials == []
 
 
+@pytest.mark.slow
 def test_two_adds_at_once(session, tmp_path):
     files = [synthetic_trial(session, tmp_path / f"{k}.csv", seed=k) for k in range(2)]
     files.append(files[0])  # the same file twice at once, too
@@ -385,6 +388,7 @@ def test_two_adds_at_once(session, tmp_path):
     assert recs[1]["ran_feedforward"] == recs[0]["next_feedforward"]
 
 
+@pytest.mark.slow
 def test_watch_processes_each_complete_file_once(session, tmp_path):
     inbox = tmp_path / "inbox"
     inbox.mkdir()

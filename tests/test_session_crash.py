@@ -18,6 +18,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from tests.support.sessions import EXO_ILC, env, make_session, synthetic_trial
 
 KILLS = 52
@@ -200,6 +202,7 @@ print(json.dumps(log))
 )
 
 
+@pytest.mark.slow
 def test_sigkill_at_each_write_of_add(tmp_path):
     """Killed after the content, after the feedforward, after the commit: nothing lost."""
     s = make_session(tmp_path / "S", law="norm_optimal")
@@ -236,6 +239,7 @@ def test_sigkill_at_each_write_of_add(tmp_path):
     assert final["shas"][: len(previous)] == previous and len(final["shas"]) == len(previous) + 1
 
 
+@pytest.mark.slow
 def test_sigkill_during_add_loses_and_duplicates_nothing(tmp_path):
     # durability, not learning: the quick norm-optimal update keeps each add short, so that
     # kills land before, inside and after the commit

@@ -12,6 +12,7 @@ from tests.support.sessions import EXO_ILC, env, write_reference
 
 
 @pytest.mark.parametrize("dt", ["1e-9", "1e-7"])
+@pytest.mark.slow
 def test_new_with_a_tiny_dt_refuses_at_once_and_writes_nothing(tmp_path, dt):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=4.0)
@@ -32,6 +33,7 @@ def test_new_with_a_tiny_dt_refuses_at_once_and_writes_nothing(tmp_path, dt):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ref.csv"]
 
 
+@pytest.mark.slow
 def test_new_accepts_a_reference_as_a_spreadsheet_writes_it(tmp_path):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=0.5)
@@ -56,6 +58,7 @@ def test_new_accepts_a_reference_as_a_spreadsheet_writes_it(tmp_path):
     assert "reference 501 samples" in p.stdout
 
 
+@pytest.mark.slow
 def test_new_in_a_symbolic_link_is_refused_naming_it(tmp_path):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=0.5)

@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 
+import pytest
+
 from tests.support.serving import drop, start_server, wait_records
 from tests.support.sessions import EXO_ILC, env, exoskeleton, make_session, plant_trial
 
@@ -21,6 +23,7 @@ def _digests(root) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_add_watch_and_serve_write_the_same_feedforwards_from_the_same_trials(tmp_path):
     e = env()
     e.pop("OPENBLAS_NUM_THREADS", None)  # the session fixes its threads itself

@@ -92,6 +92,7 @@ def e2e(tmp_path_factory):
     return doc, run, log
 
 
+@pytest.mark.slow
 def test_session_errors_equal_an_in_process_run(e2e):
     doc, run, log = e2e
     from exo_ilc.session import DEFAULT_LAW
@@ -111,6 +112,7 @@ def test_session_errors_equal_an_in_process_run(e2e):
     print(np.array2string(session_err, precision=3))
 
 
+@pytest.mark.slow
 def test_every_joint_within_tolerance_by_trial_5(e2e):
     doc, _, _ = e2e
     err = np.array([t["max_abs_error"] for t in doc["trials"]])

@@ -83,6 +83,7 @@ def test_plausible_values_are_accepted(session, tmp_path):
     assert session.add(path).trial == 1
 
 
+@pytest.mark.slow
 def test_huge_torque_through_the_cli_is_one_line_exit_2(session, tmp_path):
     path = _trial_with(session, tmp_path / "huge.csv", "tau1", 1e12)
     before = tree_digest(session.root)

@@ -24,6 +24,9 @@ pytest.importorskip("mujoco")
 
 from tests.support.sessions import EXO_ILC, env, run_exoskeleton
 
+#: MyoSuite's arm (MuJoCo) in every test here.
+pytestmark = pytest.mark.myo
+
 TRIALS = 3
 DURATION, DT = 0.5, 0.004
 CONFIG = """\

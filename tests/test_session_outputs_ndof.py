@@ -57,6 +57,7 @@ def ndof(request, tmp_path_factory):
     return _session(tmp_path_factory.mktemp(request.param), request.param)
 
 
+@pytest.mark.slow
 def test_status_table_has_one_error_column_per_joint(ndof, capsys):
     root, n = ndof
     assert main(["session", "status", str(root), "--figure", str(root.parent / "st.svg")]) == 0
@@ -83,6 +84,7 @@ def test_status_json_lists_every_joint(ndof, capsys):
     assert all(t["accepted"] for t in doc["trials"])
 
 
+@pytest.mark.slow
 def test_report_of_an_n_joint_session_is_written(ndof, capsys):
     root, n = ndof
     page = root.parent / "report.html"
@@ -95,6 +97,7 @@ def test_report_of_an_n_joint_session_is_written(ndof, capsys):
     assert len(data["next"]["u_ff"]) == n
 
 
+@pytest.mark.slow
 def test_play_of_an_n_joint_session_is_written(ndof, capsys):
     root, n = ndof
     page = root.parent / "play.html"

@@ -19,6 +19,9 @@ from tests.support.robots import SEVEN_JOINT_CONFIG
 from tests.support.serving import until
 from tests.support.sessions import two_trial_session
 
+#: Every test here measures the page in a headless Chromium.
+pytestmark = pytest.mark.browser
+
 #: Boxes (client rectangles) of every chart's plot area, legend entries and line labels.
 BOXES = """
 JSON.stringify(Array.from(document.querySelectorAll('.chart svg')).map(function (svg) {

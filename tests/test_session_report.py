@@ -21,6 +21,7 @@ def session(tmp_path_factory):
     return two_trial_session(tmp_path_factory.mktemp("report"))
 
 
+@pytest.mark.slow
 def test_page_data_holds_what_the_page_draws(session):
     data = page_data(session)
     ref = session.reference
@@ -40,6 +41,7 @@ def test_page_data_holds_what_the_page_draws(session):
     assert data["next"]["file"] == session.records()[1]["ran_feedforward"]
 
 
+@pytest.mark.browser
 def test_the_report_is_one_self_contained_page(session, tmp_path):
     path = write_report(session.root, tmp_path / "report.html")
     text = path.read_text()
@@ -53,6 +55,7 @@ def test_the_report_is_one_self_contained_page(session, tmp_path):
     assert "<button" not in dom  # a record, not a control
 
 
+@pytest.mark.browser
 def test_the_session_playback_draws_the_arm(session, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     data = playback_data(session.root)

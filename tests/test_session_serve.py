@@ -43,6 +43,7 @@ def served(tmp_path):
             proc.wait()
 
 
+@pytest.mark.slow
 def test_server_takes_inbox_trials_once_beside_the_cli_and_stops_on_sigterm(served, tmp_path):
     session, inbox, plant, scenario, proc, url = served
     out = tmp_path / "out"
@@ -77,6 +78,7 @@ def test_server_takes_inbox_trials_once_beside_the_cli_and_stops_on_sigterm(serv
     ]
 
 
+@pytest.mark.slow
 def test_a_second_server_on_the_same_session_is_refused_with_one_line(served):
     session, inbox, _, _, proc, url = served
     second = subprocess.run(
@@ -94,6 +96,7 @@ def test_a_second_server_on_the_same_session_is_refused_with_one_line(served):
     assert proc.wait(timeout=60) == 130
 
 
+@pytest.mark.slow
 def test_exclusion_from_the_page(served, tmp_path):
     session, inbox, plant, scenario, proc, url = served
     drop(inbox, plant_trial(session, plant, scenario, tmp_path / "trial_1.csv"))
@@ -122,6 +125,7 @@ def test_exclusion_from_the_page(served, tmp_path):
 
 
 # ---------------------------------------------------------------------------- the page
+@pytest.mark.browser
 def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     session, inbox, plant, scenario, proc, url = served
@@ -163,6 +167,7 @@ def test_the_page_shows_a_trial_added_by_another_process_without_a_reload(served
         browser.close()
 
 
+@pytest.mark.slow
 def test_a_server_killed_at_random_instants_loses_nothing_and_the_next_carries_on(tmp_path):
     import hashlib
 

@@ -58,6 +58,7 @@ def simulated(tmp_path_factory):
     return work, session, _status(session), log
 
 
+@pytest.mark.slow
 def test_the_simulated_trials_equal_an_in_process_run(simulated):
     from exo_ilc.config.scenario import load_scenario
     from exo_ilc.session.session import Session
@@ -80,6 +81,7 @@ def test_the_simulated_trials_equal_an_in_process_run(simulated):
     print("max |e| per trial (rad):", np.array2string(err, precision=3))
 
 
+@pytest.mark.slow
 def test_a_push_and_encoder_noise_in_one_trial(simulated, tmp_path):
     from exo_ilc.session.simulate import simulate
 
@@ -98,6 +100,7 @@ def test_a_push_and_encoder_noise_in_one_trial(simulated, tmp_path):
     assert pushed[1]["max_abs_error"][1] > 2 * doc["trials"][1]["max_abs_error"][1]  # joint 2
 
 
+@pytest.mark.slow
 def test_inbox_only_waits_for_a_watching_server(simulated, tmp_path):
     session = _new_session(tmp_path, "watched")
     inbox = tmp_path / "lab-inbox"
@@ -136,6 +139,7 @@ def test_inbox_only_waits_for_a_watching_server(simulated, tmp_path):
         (["--patient", "myo", "--mismatch", "mass_mismatch"], "is not a myo patient"),
     ],
 )
+@pytest.mark.slow
 def test_bad_options_are_one_line_and_write_nothing(simulated, args, message):
     work, session, _, _ = simulated
     before = sorted(p.name for p in (work / "session-inbox").iterdir())
@@ -145,12 +149,14 @@ def test_bad_options_are_one_line_and_write_nothing(simulated, args, message):
     assert sorted(p.name for p in (work / "session-inbox").iterdir()) == before
 
 
+@pytest.mark.slow
 def test_not_a_session(tmp_path):
     run = _run("session", "simulate", tmp_path / "none", "--trials", 1, check=False)
     assert run.returncode == 2 and "not a session" in run.stderr
     assert not (tmp_path / "none-inbox").exists()
 
 
+@pytest.mark.slow
 def test_export_writes_sto_tables_that_opensim_reads(simulated, tmp_path):
     from exo_ilc.io import read_opensim
     from exo_ilc.session.session import Session
@@ -200,6 +206,7 @@ params = { r = 1e-7 }
 """
 
 
+@pytest.mark.myo
 def test_a_myoarm_trial(tmp_path):
     pytest.importorskip("myosuite")
     session = _new_session(tmp_path, "myo", MYO_CONFIG)

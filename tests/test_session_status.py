@@ -73,6 +73,7 @@ def test_status_figure_format_follows_the_extension(session, capsys, suffix, mag
 
 
 @pytest.mark.parametrize("lock_file", [True, False])
+@pytest.mark.slow
 def test_status_json_reads_a_read_only_session(base, tmp_path, lock_file):
     work = tmp_path / "ro"
     work.mkdir()
@@ -138,6 +139,7 @@ def outliers(tmp_path_factory):
     }
 
 
+@pytest.mark.slow
 def test_the_law_learns_only_from_accepted_trials_not_excluded(outliers):
     for name, left_out in (("rejected", 4), ("excluded", 2)):
         session = outliers[name]

@@ -32,6 +32,7 @@ def _inbox(tmp_path):
     return inbox
 
 
+@pytest.mark.slow
 def test_a_trial_refused_because_the_session_is_busy_is_retried(session, tmp_path):
     inbox = _inbox(tmp_path)
     synthetic_trial(session, inbox / "busy.csv")

@@ -173,6 +173,7 @@ def test_musculoskeletal_and_patient_model_keys_are_checked(tmp_path, text, matc
         load_scenario(p)
 
 
+@pytest.mark.myo
 def test_a_musculoskeletal_scenario_runs_through_the_one_assembly(tmp_path):
     pytest.importorskip("mujoco")
     from exo_ilc.sim.musculoskeletal import MusculoskeletalPlant

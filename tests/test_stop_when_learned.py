@@ -171,6 +171,8 @@ def test_tasks_without_trials_count_one_step_each(monkeypatch):
     assert _Bar.updates == [1, 1]
 
 
+@pytest.mark.dask
+@pytest.mark.slow
 def test_the_progress_bar_advances_per_trial_on_a_dask_worker(monkeypatch):
     monkeypatch.setattr(runner, "tqdm", _Bar)
     task = Task("slow", trials_then_stop, (6, 0.4), trials=6)

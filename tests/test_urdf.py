@@ -166,6 +166,7 @@ def test_non_finite_numbers_are_refused_naming_link_or_joint_and_field(
         assert owner in message and field in message and "\n" not in message, message
 
 
+@pytest.mark.slow
 def test_urdfdom_says_nothing_before_our_line(tmp_path):
     """The command prints exactly one line: urdfdom's C++ errors do not precede it."""
     import subprocess
@@ -268,6 +269,7 @@ def _same_dynamics(a: pin.Model, b: pin.Model, seed: int = 0) -> None:
 
 
 @pytest.mark.parametrize("name", SERIAL)
+@pytest.mark.slow
 def test_example_robot_loads_from_its_own_file_with_its_meshes(name):
     path, tip, joints = SERIAL[name]
     with warnings.catch_warnings():
@@ -448,6 +450,7 @@ def test_seven_joint_arm_in_memory_is_the_shipped_file():
 
 
 @pytest.mark.parametrize("name", ["ur5", "z1"])
+@pytest.mark.slow
 def test_arm_model_loads_an_example_robot_from_its_own_urdf(name):
     from exo_ilc.dynamics.rigid_body import ArmModel
 

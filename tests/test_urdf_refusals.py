@@ -67,6 +67,7 @@ def test_an_arm_that_cannot_be_driven_is_refused_naming_file_and_joint(
     assert len(out) == 1 and words in out[0], out
 
 
+@pytest.mark.slow
 def test_a_chain_with_thousands_of_fixed_links_after_it_loads(tmp_path):
     extra = "".join(
         f'<link name="x{i}"/><joint name="jx{i}" type="fixed"><parent link="'

@@ -31,6 +31,7 @@ def run_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_playback_scene_holds_arm_ghost_paths_and_animation(run_dir):
     assert (run_dir / PLAYBACK).stat().st_size > 500_000  # viewer JS inlined
     data = PlaybackData.from_run_dir(run_dir)
@@ -79,6 +80,7 @@ def _cue_text(playback, animator: dict) -> str:
     return re.sub(r"\s+", " ", re.sub(r"<[^>]+>|&nbsp;", " ", out.stdout))
 
 
+@pytest.mark.browser
 def test_cue_names_the_pose_shown_while_playing_and_after_the_end(run_dir):
     need("node", NODE, "apt-get install nodejs: it runs the page's cue script")
     pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=2.0, fps=20)
@@ -95,6 +97,7 @@ def test_cue_names_the_pose_shown_while_playing_and_after_the_end(run_dir):
     assert "iteration 1 t = 1.0 s" in text, text
 
 
+@pytest.mark.browser
 def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     html = run_dir / PLAYBACK
@@ -108,6 +111,7 @@ def test_exported_html_draws_the_arm_and_animates(run_dir, tmp_path):
     assert moved > 200, f"only {moved} arm pixels changed: the animation does not move"
 
 
+@pytest.mark.browser
 def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
     pb = build_playback(PlaybackData.from_run_dir(run_dir), speed=10.0, fps=10)
@@ -126,6 +130,7 @@ def test_exported_cue_shows_the_last_pose_once_the_animation_ends(run_dir, tmp_p
     assert "iteration 3 t = 5.0 s" in text, text
 
 
+@pytest.mark.slow
 def test_serve_listens_on_loopback_only_and_stops_cleanly(run_dir):
     port = free_port()
     proc = subprocess.Popen(

@@ -178,6 +178,7 @@ def test_project_holds_the_torque_of_a_clipped_joint_through_the_coupling():
     np.testing.assert_allclose(law([-1.0, 0.0]).update(trial).u_ff, u_ff + [-1.0, 0.0])
 
 
+@pytest.mark.slow
 def test_no_windup_on_fatigue_for_norm_optimal():
     # The case the projection alone missed: norm_optimal on the fatigue scenario (limits
     # falling 3 % a trial), 50 trials of the 5 s motion: its elbow feedforward grew 57 %

@@ -113,6 +113,7 @@ def check_number(
     integer: bool = False,
     open_lo: bool = False,
     open_hi: bool = False,
+    as_typed: str | None = None,
 ):
     """``value`` if it is a finite number in the range, else one line naming ``name``.
 
@@ -132,6 +133,8 @@ def check_number(
         Whether only integers are allowed.
     open_lo, open_hi : bool
         Whether ``lo`` / ``hi`` themselves are excluded.
+    as_typed : str, optional
+        The value as the user typed it (a command-line argument), shown in an error.
 
     Returns
     -------
@@ -148,14 +151,15 @@ def check_number(
     as_float = to_float(value, name)
     if isinstance(value, np.generic):
         value = value.item()
+    text = shown(value) if as_typed is None else as_typed
     if integer and not isinstance(value, numbers.Integral):
-        raise ExoIlcInputError(_named(name, f"expected an integer, got {shown(value)}"))
+        raise ExoIlcInputError(_named(name, f"expected an integer, got {text}"))
     if not math.isfinite(as_float):
-        raise ExoIlcInputError(_named(name, f"{shown(value)} is not finite"))
+        raise ExoIlcInputError(_named(name, f"{text} is not finite"))
     outside = as_float < lo or as_float > hi
     if outside or (open_lo and as_float == lo) or (open_hi and as_float == hi):
         rng = f"{'(' if open_lo else '['}{_bound(lo)}, {_bound(hi)}{')' if open_hi else ']'}"
-        raise ExoIlcInputError(_named(name, f"{shown(value)} is outside {rng}"))
+        raise ExoIlcInputError(_named(name, f"{text} is outside {rng}"))
     return value
 
 

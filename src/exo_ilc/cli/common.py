@@ -176,7 +176,9 @@ def argument(text: str, lo, hi, integer: bool = False, open_lo: bool = False):
     """
     try:
         value = checks.from_text(text, integer)
-        return checks.check_number(value, "", lo, hi, integer=integer, open_lo=open_lo)
+        return checks.check_number(
+            value, "", lo, hi, integer=integer, open_lo=open_lo, as_typed=text
+        )
     except ExoIlcInputError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 

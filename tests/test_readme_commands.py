@@ -49,6 +49,7 @@ def test_the_readme_has_command_blocks():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)  # every block in turn: about 10 minutes on 2 cores, more when shared
 def test_every_sh_block_of_the_readme_runs_as_printed(tmp_path):
     if shutil.which("git") is None or shutil.which("make") is None:
         pytest.skip("needs git and make")

@@ -68,6 +68,8 @@ nav:
       - Playback: playback.md
       - Benchmarks: benchmarks.md
       - Changelog: changelog.md
+  - Contributing:
+      - The architecture: dev/architecture.md
   - Notebooks:
       - The arm: notebooks/01_the_arm.ipynb
       - The paper's experiment: notebooks/02_paper_experiment.ipynb
@@ -83,6 +85,7 @@ nav:
   - API reference:
       - exo_ilc: api/index.md
       - exo_ilc.sim: api/sim.md
+      - exo_ilc.studies: api/studies.md
       - exo_ilc.control: api/control.md
       - exo_ilc.config: api/config.md
       - exo_ilc.dynamics: api/dynamics.md

@@ -33,7 +33,18 @@ EXECUTED = BUILD / "notebooks"
 PACKAGE = REPO / "src" / "exo_ilc"
 #: Subpackages with a page of their own in the API reference (the top-level modules go on
 #: the first page).
-API_PAGES = ("sim", "control", "config", "dynamics", "session", "parallel", "io", "report", "viz")
+API_PAGES = (
+    "sim",
+    "studies",
+    "control",
+    "config",
+    "dynamics",
+    "session",
+    "parallel",
+    "io",
+    "report",
+    "viz",
+)
 CELL_TIMEOUT_S = 600
 
 #: README link targets -> site pages.

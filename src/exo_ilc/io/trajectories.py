@@ -28,8 +28,14 @@ __all__ = [
 
 #: File (in a run folder) with the joint trajectories of the kept iterations.
 TRAJECTORIES = "trajectories.npz"
-#: The plants a trajectories file may hold, in the order playback prefers them.
+#: The plants playback offers first, in this order (any other plant a file holds comes after).
 TRAJECTORY_PLANTS = ("nonlinear", "linearized", "musculoskeletal")
+
+
+def _plant_order(name: str) -> tuple:
+    """The order playback offers a file's plants in: these first (the default is the first)."""
+    known = name in TRAJECTORY_PLANTS
+    return (not known, TRAJECTORY_PLANTS.index(name) if known else 0, name)
 
 
 @dataclass(frozen=True)
@@ -159,8 +165,10 @@ def read_trajectories(run_dir: str | os.PathLike) -> Trajectories:
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ExoIlcInputError(f"{path}: not a readable trajectories file: {exc}") from None
     plants = {}
-    for plant in TRAJECTORY_PLANTS:
-        if f"{plant}_q" not in arrays or f"{plant}_iterations" not in arrays:
+    # every plant the file holds, whatever its name (the plants are registered in exo_ilc.sim)
+    named = [k.removesuffix("_iterations") for k in arrays if k.endswith("_iterations")]
+    for plant in sorted(named, key=_plant_order):
+        if f"{plant}_q" not in arrays:
             continue
         urdf = arrays.get(f"{plant}_urdf")
         plants[plant] = PlantTrajectories(

@@ -15,11 +15,13 @@ from exo_ilc.disturbance import Disturbance
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.sim.plant import (
     Plant,
+    PlantSpec,
     StateBound,
     TrialResult,
     check_trial_inputs,
     diverged,
     initial_state,
+    register_plant,
 )
 
 __all__ = ["LinearizedPlant"]
@@ -107,3 +109,21 @@ class LinearizedPlant(Plant):
         Overrides :meth:`Plant.describe`.
         """
         return {"name": self.name, "disturbance": self.disturbance.describe()}
+
+
+def _build(scenario, arms, bound, disturbance) -> LinearizedPlant:
+    """The linearized plant of a scenario (eq. 18): its joints, disturbance and bound."""
+    return LinearizedPlant(scenario.n_joints, disturbance, bound)
+
+
+register_plant(
+    PlantSpec(
+        name="linearized",
+        build=_build,
+        section=None,
+        needs_arms=False,
+        playback_arm="nominal",
+        patient_torque=False,
+        description="the PD-closed loop linearized by exact computed torque (eq. 18)",
+    )
+)

@@ -42,7 +42,15 @@ from exo_ilc.sim.myo.model import (
     require_mujoco,
 )
 from exo_ilc.sim.nonlinear import pd_reference
-from exo_ilc.sim.plant import Plant, StateBound, TrialResult, check_trial_inputs, initial_state
+from exo_ilc.sim.plant import (
+    Plant,
+    PlantSpec,
+    StateBound,
+    TrialResult,
+    check_trial_inputs,
+    initial_state,
+    register_plant,
+)
 
 __all__ = ["MusculoskeletalPlant"]
 
@@ -412,3 +420,40 @@ class MusculoskeletalPlant(Plant):
             "effort_limit": self.effort_limit.tolist(),
             "disturbance": self.disturbance.describe(),
         }
+
+
+def _build(scenario, arms, bound, disturbance) -> MusculoskeletalPlant:
+    """MyoSuite's arm under the nominal arm's computed torque (``[musculoskeletal]``)."""
+    cfg, myo = scenario.config["nonlinear"], scenario.config["musculoskeletal"]
+    spasticity = None
+    if myo["spasticity_gain"] > 0:
+        spasticity = {
+            "gain": myo["spasticity_gain"],
+            "threshold": myo["spasticity_threshold"],
+            "delay_ms": myo["spasticity_delay_ms"],
+            "groups": tuple(myo["spasticity_groups"]),
+        }
+    return MusculoskeletalPlant(
+        nominal=arms.nominal,
+        passive_scale=myo["passive_scale"],
+        tone=dict(myo["tone"]) or None,
+        spasticity=spasticity,
+        body_mass=myo["body_mass"] or None,
+        disturbance=disturbance if cfg["with_disturbance"] else None,
+        saturate=cfg["saturate"],
+        bound=bound,
+        effort_limit=cfg["effort_limit"] or None,
+    )
+
+
+register_plant(
+    PlantSpec(
+        name="musculoskeletal",
+        build=_build,
+        section="musculoskeletal",
+        needs_arms=True,
+        playback_arm="nominal",
+        patient_torque=True,
+        description="MyoSuite's arm (MuJoCo muscles) coupled to the exoskeleton (myo extra)",
+    )
+)

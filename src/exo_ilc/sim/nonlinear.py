@@ -25,11 +25,13 @@ from exo_ilc.reference import Reference
 from exo_ilc.sim.engines.pinocchio import pinocchio_trial
 from exo_ilc.sim.plant import (
     Plant,
+    PlantSpec,
     StateBound,
     TrialResult,
     check_trial_inputs,
     diverged,
     initial_state,
+    register_plant,
 )
 
 __all__ = ["ENGINES", "NonlinearPlant", "BatchResult", "pd_reference"]
@@ -368,3 +370,30 @@ class BatchResult:
             self.torque[b], self.saturated_mask[b],
             None if self.saturated_samples is None else self.saturated_samples[b],
         )  # fmt: skip
+
+
+def _build(scenario, arms, bound, disturbance) -> NonlinearPlant:
+    """The patient's URDF arm under the nominal model's computed torque (``[nonlinear]``)."""
+    cfg = scenario.config["nonlinear"]
+    return NonlinearPlant(
+        arms.patient,
+        arms.nominal,
+        disturbance if cfg["with_disturbance"] else None,
+        saturate=cfg["saturate"],
+        bound=bound,
+        effort_limit=cfg["effort_limit"] or None,
+        engine=cfg["engine"],
+    )
+
+
+register_plant(
+    PlantSpec(
+        name="nonlinear",
+        build=_build,
+        section="nonlinear",
+        needs_arms=True,
+        playback_arm="patient",
+        patient_torque=True,
+        description="the patient's arm (URDF) under computed torque + PD (eq. 9)",
+    )
+)

@@ -12,6 +12,7 @@ the first sample out of bounds and the error that names it.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,9 @@ from exo_ilc.errors import ExoIlcInputError, SimulationDiverged
 from exo_ilc.reference import Reference
 
 __all__ = [
+    "PlantSpec",
+    "register_plant",
+    "REGISTERED",
     "StateBound",
     "TrialResult",
     "Plant",
@@ -250,3 +254,66 @@ class Plant(ABC):
             On plants without a controller model (the default).
         """
         raise ExoIlcInputError(f"the {self.name} plant has no controller model to replace")
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """What the rest of the package knows of a plant: how to build it and what it offers.
+
+    Each plant registers one where it is defined (:func:`register_plant`); the run assembly
+    builds plants from it (:func:`exo_ilc.sim.setup.build_plant`), the paper job writes its
+    trajectories and picks the arm its playback shows from it, and one contract test runs
+    over every registered plant (``tests/test_plant_contract.py``).
+
+    Attributes
+    ----------
+    name : str
+        As written in ``[run] plants`` and in records.
+    build : callable
+        ``build(scenario, arms, bound, disturbance) -> Plant``: the plant of a scenario.
+    section : str or None
+        The scenario section that configures it, beside ``[safety]`` (None: none).
+    needs_arms : bool
+        Whether it is built on the scenario's arms (the nominal model's computed torque).
+    playback_arm : {"patient", "nominal"}
+        The arm of :class:`~exo_ilc.sim.setup.ScenarioArms` whose URDF playback shows.
+    patient_torque : bool
+        Whether ``run_trial`` takes the patient's own torque (``tau_patient``).
+    trajectories : bool
+        Whether the paper job writes its trajectories (``trajectories.npz``, read back by
+        ``exo-ilc play``).
+    description : str
+        One line for listings.
+    """
+
+    name: str
+    build: Callable
+    section: str | None
+    needs_arms: bool
+    playback_arm: str
+    patient_torque: bool
+    trajectories: bool = True
+    description: str = ""
+
+
+#: Every registered plant by name, in the order the modules registered them (the modules
+#: register on import: :mod:`exo_ilc.sim.plants` imports them all).
+REGISTERED: dict[str, PlantSpec] = {}
+
+
+def register_plant(spec: PlantSpec) -> PlantSpec:
+    """Register ``spec`` under its name (the plant's own module does, as it is defined).
+
+    Parameters
+    ----------
+    spec : PlantSpec
+
+    Returns
+    -------
+    PlantSpec
+        ``spec``.
+    """
+    if spec.playback_arm not in ("patient", "nominal"):
+        raise ValueError(f"plant {spec.name!r}: playback_arm must be 'patient' or 'nominal'")
+    REGISTERED[spec.name] = spec
+    return spec

@@ -33,10 +33,9 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
 from exo_ilc.sim.human import patient_from_config
 from exo_ilc.sim.learning import LearningRun, StopReason, run_learning
-from exo_ilc.sim.linearized import LinearizedPlant
-from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.patient_model import PatientModelOptions
 from exo_ilc.sim.plant import Plant, StateBound
+from exo_ilc.sim.plants import plant_spec
 from exo_ilc.sim.providers import law_providers
 
 __all__ = [
@@ -135,48 +134,12 @@ def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None)
     -------
     Plant
     """
+    spec = plant_spec(name)
+    if spec.needs_arms and arms is None:
+        raise ExoIlcInputError(f"the {name} plant needs the scenario's arms")
     safety = scenario.config["safety"]
     bound = StateBound(safety["max_abs_q"], safety["max_abs_qd"])
-    disturbance = scenario.disturbance()
-    if name == "linearized":
-        return LinearizedPlant(scenario.n_joints, disturbance, bound)
-    if name in ("nonlinear", "musculoskeletal") and arms is None:
-        raise ExoIlcInputError(f"the {name} plant needs the scenario's arms")
-    cfg = scenario.config["nonlinear"]
-    if name == "musculoskeletal":
-        from exo_ilc.sim.musculoskeletal import MusculoskeletalPlant
-
-        myo = scenario.config["musculoskeletal"]
-        spasticity = None
-        if myo["spasticity_gain"] > 0:
-            spasticity = {
-                "gain": myo["spasticity_gain"],
-                "threshold": myo["spasticity_threshold"],
-                "delay_ms": myo["spasticity_delay_ms"],
-                "groups": tuple(myo["spasticity_groups"]),
-            }
-        return MusculoskeletalPlant(
-            nominal=arms.nominal,
-            passive_scale=myo["passive_scale"],
-            tone=dict(myo["tone"]) or None,
-            spasticity=spasticity,
-            body_mass=myo["body_mass"] or None,
-            disturbance=disturbance if cfg["with_disturbance"] else None,
-            saturate=cfg["saturate"],
-            bound=bound,
-            effort_limit=cfg["effort_limit"] or None,
-        )
-    if name == "nonlinear":
-        return NonlinearPlant(
-            arms.patient,
-            arms.nominal,
-            disturbance if cfg["with_disturbance"] else None,
-            saturate=cfg["saturate"],
-            bound=bound,
-            effort_limit=cfg["effort_limit"] or None,
-            engine=cfg["engine"],
-        )
-    raise ExoIlcInputError(f"unknown plant {name!r} (linearized, nonlinear, musculoskeletal)")
+    return spec.build(scenario, arms, bound, scenario.disturbance())
 
 
 def _noisy_measurement(

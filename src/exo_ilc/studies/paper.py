@@ -32,6 +32,7 @@ from exo_ilc.report.figures import (
 )
 from exo_ilc.report.metrics import metrics_csv, run_json, summary_markdown
 from exo_ilc.sim.learning import LearningRun
+from exo_ilc.sim.plants import plant_spec
 from exo_ilc.sim.setup import ScenarioArms, build_arms, setup_run
 
 __all__ = [
@@ -140,7 +141,7 @@ def _save_trajectories(out_dir: Path, result: ScenarioResult) -> Path:
         first = run.trials[kept[0]]
         if t is None:
             t, q_ref = first.t, first.q_ref
-        arm = result.arms.patient if plant == "nonlinear" else result.arms.nominal
+        arm = getattr(result.arms, plant_spec(plant).playback_arm)
         urdf = getattr(arm, "urdf_path", None)
         plants[plant] = PlantTrajectories(
             np.array(kept, dtype=int), np.stack([run.trials[k].q for k in kept]), urdf

@@ -348,6 +348,7 @@ def _increment(c: LawContext, p: dict) -> tuple[IncrementILC, PDFeedback]:
         forgetting=p["forgetting"],
         cutoff=p["cutoff"] or None,
         history=c.providers.get("session_trials"),
+        secant_pairs=int(p["secant_pairs"]),
     )
     return law, c.feedback
 
@@ -365,6 +366,7 @@ register(
             "smoothness": Param(1e-3, lo=0.0, hi=1e6, per_joint=False),
             "forgetting": Param(1.0, hi=1.0, per_joint=False, **_POS),
             "cutoff": Param(0.0, lo=0.0, hi=1e4, per_joint=False),
+            "secant_pairs": Param(0, lo=0, hi=20, per_joint=False),
         },
         needs=("linearize",),
     )
@@ -374,9 +376,13 @@ _INCREMENT_PARAMS = dict(REGISTRY["increment_ilc"].params)
 
 
 def _patient(c: LawContext, p: dict):
-    newton, _ = _newton("patient_ilc")(c, {**p, "r": p["newton_r"]})
+    def newton():  # built when first needed (a session that left it behind never builds it)
+        return _newton("patient_ilc")(c, {**p, "r": p["newton_r"]})[0]
+
     increment, _ = _increment(c, p)
-    return PatientILC(newton, increment, p["rigid_residual"]), c.feedback
+    memory = c.providers.get("law_memory")
+    law = PatientILC(newton, increment, p["rigid_residual"], memory=memory)
+    return law, c.feedback
 
 
 register(

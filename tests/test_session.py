@@ -506,7 +506,13 @@ def test_providers_reach_the_law(tmp_path):
     law = s2.law  # built through the registry with these providers in its context
     assert law.name == "norm_optimal" and seen["session"] is s2
     got = s2.providers()
-    assert set(got) == {"session_trials", "law_memory", "patient_model", "linearize", "nominal_mass"}
+    assert set(got) == {
+        "session_trials",
+        "law_memory",
+        "patient_model",
+        "linearize",
+        "nominal_mass",
+    }
     assert abs(got["nominal_mass"]() - 1.4) < 1e-9
     (trial,) = got["session_trials"]()
     np.testing.assert_array_equal(trial.q, read_trial_csv(tmp_path / "a.csv").data[:, 1:4])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_session import EXO_ILC, env
+from tests.support.sessions import EXO_ILC, env
 
 TRIALS = 5
 TOL = 1e-3

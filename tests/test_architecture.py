@@ -237,7 +237,6 @@ MAX_FUNCTION_LINES = 100
 LONG_FUNCTIONS: dict[str, int] = {
     "exo_ilc.dynamics.identification:PatientIdentifier.estimate": 188,
     "exo_ilc.sim.learning:run_learning": 177,
-    "exo_ilc.cli.session:add_parser": 153,
     "exo_ilc.dynamics.chain:serial_chain": 136,
     "exo_ilc.control.qp:LiftedQP.__init__": 119,
     "exo_ilc.session.watch:watch": 118,

@@ -284,6 +284,16 @@ def add_parser(sub) -> None:
     q.add_argument("--no-figure", action="store_true", help="do not write the figure")
     q.set_defaults(func=_cmd_status)
 
+    _add_inbox_commands(cmds, folder, seconds)
+    _add_record_commands(cmds, folder)
+
+    from exo_ilc.cli.session_tools import add_tools  # simulate, export
+
+    add_tools(cmds, folder)
+
+
+def _add_inbox_commands(cmds, folder, seconds) -> None:
+    """``watch`` and ``serve``: the commands that take trials from an inbox folder."""
     q = cmds.add_parser(
         "watch",
         help="add trial files as they appear in an inbox folder",
@@ -336,6 +346,9 @@ def add_parser(sub) -> None:
     )
     q.set_defaults(func=_cmd_serve)
 
+
+def _add_record_commands(cmds, folder) -> None:
+    """``report``, ``exclude``, ``admit`` and ``check``: what is done with the records."""
     q = cmds.add_parser("report", help="the session as one self-contained HTML page")
     folder(q)
     q.add_argument("--html", required=True, help="the page to write")
@@ -367,7 +380,3 @@ def add_parser(sub) -> None:
     folder(q)
     q.add_argument("--json", action="store_true", help="machine-readable output")
     q.set_defaults(func=_cmd_check)
-
-    from exo_ilc.cli.session_tools import add_tools  # simulate, export
-
-    add_tools(cmds, folder)

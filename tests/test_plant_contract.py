@@ -41,7 +41,9 @@ def arms(scenario, tmp_path_factory):
 
 def test_every_plant_a_scenario_can_name_is_registered_and_no_other():
     assert set(PLANTS) == set(SCENARIO_PLANTS)
-    with pytest.raises(ExoIlcInputError, match="unknown plant 'nope' \\(linearized"):
+    with pytest.raises(
+        ExoIlcInputError, match="unknown plant .nope. \\(linearized, musculoskeletal, nonlinear\\)"
+    ):
         plant_spec("nope")
 
 

@@ -18,7 +18,7 @@ from exo_ilc.sim.plant import REGISTERED, PlantSpec
 
 __all__ = ["PLANTS", "plant_spec"]
 
-#: Every plant by name (read-only).
+#: Every plant by name (read-only; in the order the modules were first imported).
 PLANTS = MappingProxyType(REGISTERED)
 
 
@@ -36,4 +36,4 @@ def plant_spec(name: str) -> PlantSpec:
     try:
         return PLANTS[name]
     except KeyError:
-        raise ExoIlcInputError(f"unknown plant {name!r} ({', '.join(PLANTS)})") from None
+        raise ExoIlcInputError(f"unknown plant {name!r} ({', '.join(sorted(PLANTS))})") from None

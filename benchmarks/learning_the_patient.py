@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from exo_ilc.control.registry import REGISTRY  # noqa: E402
 from exo_ilc.io import atomic_write_bytes  # noqa: E402
-from exo_ilc.sim.cases import run_patient_case  # noqa: E402
+from exo_ilc.studies.cases import run_case  # noqa: E402
 
 TOL = 1e-3
 SCENARIOS = ("mass_mismatch", "length_mismatch", "combined_mismatch", "mismatch_noise")
@@ -69,7 +69,7 @@ def _true_parameters(arms, ident):
 def run_one(case, params=None):
     label, scenario, law, override, iterations = case
     start = time.perf_counter()
-    res = run_patient_case(scenario, law, iterations, seed=0, override=override, params=params)
+    res = run_case(law, scenario, iterations, seed=0, override=override, params=params, models=True)
     seconds = time.perf_counter() - start
     run = res.run
     out = {

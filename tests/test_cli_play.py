@@ -8,7 +8,8 @@ import subprocess
 
 import pytest
 
-from tests.test_cli_common import EXO_ILC, assert_one_line, cli_env, run_cli
+from tests.support.cli import assert_one_line, cli_env, run_cli
+from tests.support.sessions import EXO_ILC
 
 
 @pytest.mark.parametrize(
@@ -45,7 +46,7 @@ def test_the_default_host_is_loopback(capsys):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    from exo_ilc.jobs import paper_job
+    from exo_ilc.studies.paper import paper_job
 
     out = tmp_path_factory.mktemp("run")
     short = '[run]\niterations = 2\nduration = 1.0\n[nonlinear]\nengine = "pinocchio"\n'
@@ -55,6 +56,7 @@ def run_dir(tmp_path_factory):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_port_0_serves_on_a_free_port_it_prints_and_a_signal_stops_it(run_dir, sig):
     proc = subprocess.Popen(
         [EXO_ILC, "play", str(run_dir), "--serve", "--port", "0"],

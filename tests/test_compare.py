@@ -10,7 +10,8 @@ import pytest
 
 from exo_ilc.config.robustness import DEFAULT_SCENARIOS as SCENARIOS
 from exo_ilc.config.scenario import load_scenario
-from exo_ilc.sim.compare import COMPARE_COLUMNS, compare, compare_csv, run_case
+from exo_ilc.studies.cases import run_case
+from exo_ilc.studies.compare import COMPARE_COLUMNS, compare, compare_csv
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
@@ -75,6 +76,7 @@ def test_compare_table(short_config, tmp_path):
         assert float(r[6]) >= 0 and float(r[8]) > 0
 
 
+@pytest.mark.slow
 def test_compare_cli_rejects_unknown_names(tmp_path):
     proc = subprocess.run(
         [EXO_ILC, "compare", "--out", str(tmp_path), "--laws", "sgn_pdd2,magic"],
@@ -152,7 +154,7 @@ def test_compare_rows_say_why_a_run_stopped():
 
 def test_compare_iterations_csv(tmp_path):
     """compare_iterations.csv: one row per law, scenario, iteration and joint."""
-    from exo_ilc.sim.compare import ITERATION_COLUMNS, compare_iterations_csv
+    from exo_ilc.studies.compare import ITERATION_COLUMNS, compare_iterations_csv
 
     config = load_scenario().config
     config["run"]["duration"] = 0.5

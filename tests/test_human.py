@@ -19,7 +19,6 @@ from exo_ilc.config.scenario import Scenario, load_scenario
 from exo_ilc.control.base import TrialData
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.report.assistance import ASSISTANCE_COLUMNS, assistance_csv, assistance_metrics
-from exo_ilc.sim.compare import CaseResult
 from exo_ilc.sim.human import (
     Patient,
     PatientParams,
@@ -32,6 +31,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.providers import law_providers
 from exo_ilc.sim.setup import build_arms, build_plant, learning_options
 from exo_ilc.sim.setup import scenario_law as build_law
+from exo_ilc.studies.cases import Case
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +156,7 @@ def test_efforts_and_csv(short):
     m = assistance_metrics(run)
     pairs = zip(run.effort["robot"], run.effort["patient"], strict=True)
     np.testing.assert_allclose(m["robot_share"], [robot_share(r, p) for r, p in pairs])
-    text = assistance_csv([CaseResult("aan_forgetting", "recovering", "nonlinear", run)])
+    text = assistance_csv([Case("aan_forgetting", "recovering", "nonlinear", run)])
     lines = text.splitlines()
     assert lines[0] == ",".join(ASSISTANCE_COLUMNS)
     assert lines[0] == (
@@ -180,6 +180,7 @@ def test_patient_needs_the_nonlinear_plant():
         options["patient"].start(plant, ref)
 
 
+@pytest.mark.slow
 def test_compare_cli_writes_assistance_csv(tmp_path):
     import subprocess
     import sys

@@ -21,8 +21,7 @@ from exo_ilc.sim.learning import run_learning
 from exo_ilc.sim.nonlinear import NonlinearPlant, pd_reference
 from exo_ilc.sim.providers import law_providers
 from exo_ilc.urdf import build_models, default_urdf
-
-from .conftest import erd_robots
+from tests.support.robots import erd_robots
 
 #: example-robot-data robots as the exoskeleton's chain: URDF below robots/, tip link.
 ROBOTS = {
@@ -61,6 +60,7 @@ def untuned(request):
     return request.param, nominal, nominal.with_scaled_masses(1.2), ref, gains(nominal.nq)
 
 
+@pytest.mark.slow
 def test_untuned_robot_engines_agree_with_each_other_and_the_reference(untuned):
     name, nominal, patient, ref, fb = untuned
     u_ff = 0.5 * np.sin(2 * np.pi * ref.t)[:, None] * np.ones(nominal.nq)

@@ -19,7 +19,7 @@ import pytest
 from exo_ilc.dynamics.rigid_body import ArmModel, gravity, mass_matrix
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.osim import read_osim, write_osim_urdf
-from tests.test_session import EXO_ILC, env
+from tests.support.sessions import EXO_ILC, env
 
 MODEL = Path(__file__).parent / "data" / "arm4.osim"
 CHOICES = [
@@ -75,6 +75,7 @@ def test_the_urdf_mass_matrix_equals_opensims(chosen, tmp_path):
     assert arm.model.lowerPositionLimit[-1] == lo and arm.model.upperPositionLimit[-1] == hi
 
 
+@pytest.mark.slow
 def test_the_command_writes_a_urdf_the_other_commands_load(tmp_path):
     out = tmp_path / "lab" / "arm.urdf"
     run = subprocess.run(

@@ -12,11 +12,11 @@ from exo_ilc.dynamics.rigid_body import (
     inverse_dynamics_along,
 )
 from exo_ilc.errors import ExoIlcInputError
-
-from .conftest import ARM_URDF, ROBOTS
+from tests.support.robots import ARM_URDF, ROBOTS
 
 
 @pytest.mark.parametrize("name", ["exo_arm", "ur5"])
+@pytest.mark.slow
 def test_dynamics_along_a_trajectory_equal_per_sample_calls(name):
     model = pin.buildModelFromUrdf(str(ROBOTS[name]))
     data = model.createData()

@@ -7,10 +7,12 @@ import time
 
 import pytest
 
-from tests.test_session import EXO_ILC, env, write_reference
+from tests.support.robots import four_joint_urdf
+from tests.support.sessions import EXO_ILC, env, write_reference
 
 
 @pytest.mark.parametrize("dt", ["1e-9", "1e-7"])
+@pytest.mark.slow
 def test_new_with_a_tiny_dt_refuses_at_once_and_writes_nothing(tmp_path, dt):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=4.0)
@@ -31,6 +33,7 @@ def test_new_with_a_tiny_dt_refuses_at_once_and_writes_nothing(tmp_path, dt):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ref.csv"]
 
 
+@pytest.mark.slow
 def test_new_accepts_a_reference_as_a_spreadsheet_writes_it(tmp_path):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=0.5)
@@ -55,6 +58,7 @@ def test_new_accepts_a_reference_as_a_spreadsheet_writes_it(tmp_path):
     assert "reference 501 samples" in p.stdout
 
 
+@pytest.mark.slow
 def test_new_in_a_symbolic_link_is_refused_naming_it(tmp_path):
     ref = tmp_path / "ref.csv"
     write_reference(ref, duration=0.5)
@@ -76,9 +80,8 @@ def _four_joint_plan(tmp_path, reference_header: str):
 
     from exo_ilc.io import csv_bytes
     from exo_ilc.session.create import plan_session
-    from tests.test_setup import _four_joint_urdf
 
-    urdf = _four_joint_urdf(tmp_path)
+    urdf = four_joint_urdf(tmp_path)
     (tmp_path / "s.toml").write_text(
         "[reference]\nq_final = [0.5, 0.4, 0.6, 0.2]\n[feedback]\nkp = 10.0\nkv = 6.0\n"
     )
@@ -113,7 +116,7 @@ def test_effort_limits_scale_with_body_mass_unless_given(tmp_path):
     import json
 
     from exo_ilc.session.session import Session
-    from tests.test_session import write_reference
+    from tests.support.sessions import write_reference
 
     ref = tmp_path / "ref.csv"
     write_reference(ref)

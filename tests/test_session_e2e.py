@@ -1,7 +1,7 @@
 """End to end: the exoskeleton is a separate process that talks to the session through files.
 
 The "exoskeleton" (this file run as a script) is the paper's nonlinear arm with segment
-masses +20 % and eta of eq. (19) (``exo_ilc.sim.experiment.build_arms`` / ``build_plant`` of
+masses +20 % and eta of eq. (19) (``exo_ilc.studies.paper.build_arms`` / ``build_plant`` of
 the paper scenario), computed torque from the nominal model plus PD inside. For every trial it
 reads ``DIR/next_feedforward.csv`` and ``DIR/reference.csv``, runs the trial, writes the trial
 CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add``. The test compares the session's errors
@@ -12,7 +12,6 @@ joint within 1e-3 rad by trial 5" is stated for that scenario.
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_session import EXO_ILC, Q_FINAL, env
+from tests.support.sessions import EXO_ILC, Q_FINAL, env, run_exoskeleton
 
 TRIALS = 5
 TOLERANCE = 1e-3
@@ -59,28 +58,6 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
         subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
 
 
-def run_exoskeleton(script, session: Path, work: Path, trials: int) -> tuple[dict, str]:
-    """Run ``script`` as the exoskeleton's own process against ``session`` (files only).
-
-    Returns the session's ``status --json`` afterwards and the process's output.
-    """
-    exo = subprocess.run(
-        [sys.executable, str(script), str(session), str(work), str(trials)],
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    assert exo.returncode == 0, exo.stderr[-3000:]
-    status = subprocess.run(
-        [EXO_ILC, "session", "status", str(session), "--json"],
-        check=True,
-        env=env(),
-        capture_output=True,
-        text=True,
-    )
-    return json.loads(status.stdout), exo.stdout
-
-
 @pytest.fixture(scope="module")
 def e2e(tmp_path_factory):
     from exo_ilc.config.scenario import load_scenario
@@ -115,6 +92,7 @@ def e2e(tmp_path_factory):
     return doc, run, log
 
 
+@pytest.mark.slow
 def test_session_errors_equal_an_in_process_run(e2e):
     doc, run, log = e2e
     from exo_ilc.session import DEFAULT_LAW
@@ -134,6 +112,7 @@ def test_session_errors_equal_an_in_process_run(e2e):
     print(np.array2string(session_err, precision=3))
 
 
+@pytest.mark.slow
 def test_every_joint_within_tolerance_by_trial_5(e2e):
     doc, _, _ = e2e
     err = np.array([t["max_abs_error"] for t in doc["trials"]])

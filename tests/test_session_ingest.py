@@ -11,7 +11,7 @@ import pytest
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
-from tests.test_session import (
+from tests.support.sessions import (
     EXO_ILC,
     base_session,
     env,
@@ -83,6 +83,7 @@ def test_plausible_values_are_accepted(session, tmp_path):
     assert session.add(path).trial == 1
 
 
+@pytest.mark.slow
 def test_huge_torque_through_the_cli_is_one_line_exit_2(session, tmp_path):
     path = _trial_with(session, tmp_path / "huge.csv", "tau1", 1e12)
     before = tree_digest(session.root)

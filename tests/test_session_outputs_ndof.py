@@ -17,7 +17,7 @@ from exo_ilc.io import csv_bytes
 from exo_ilc.reference import Reference
 from exo_ilc.session.session import Session
 from exo_ilc.sim.setup import build_arms, build_plant
-from tests.conftest import ROBOTS, erd_robots
+from tests.support.robots import ROBOTS, erd_robots
 
 ARMS = {
     "ur5": (ROBOTS["ur5"], [0.3, -0.4, 0.5, -0.2, 0.3, 0.1], [0.0] * 6),
@@ -57,6 +57,7 @@ def ndof(request, tmp_path_factory):
     return _session(tmp_path_factory.mktemp(request.param), request.param)
 
 
+@pytest.mark.slow
 def test_status_table_has_one_error_column_per_joint(ndof, capsys):
     root, n = ndof
     assert main(["session", "status", str(root), "--figure", str(root.parent / "st.svg")]) == 0
@@ -83,6 +84,7 @@ def test_status_json_lists_every_joint(ndof, capsys):
     assert all(t["accepted"] for t in doc["trials"])
 
 
+@pytest.mark.slow
 def test_report_of_an_n_joint_session_is_written(ndof, capsys):
     root, n = ndof
     page = root.parent / "report.html"
@@ -95,6 +97,7 @@ def test_report_of_an_n_joint_session_is_written(ndof, capsys):
     assert len(data["next"]["u_ff"]) == n
 
 
+@pytest.mark.slow
 def test_play_of_an_n_joint_session_is_written(ndof, capsys):
     root, n = ndof
     page = root.parent / "play.html"

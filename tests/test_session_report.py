@@ -8,26 +8,20 @@ import numpy as np
 import pytest
 
 from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.session.playback import playback_data, session_playback
 from exo_ilc.session.report import MAX_POINTS, page_data, write_report
-from exo_ilc.session.session import Session
-from exo_ilc.viz.scene import PlaybackData, build_playback
-from tests.test_session import make_session
-from tests.test_session_serve import exoskeleton, plant_trial
-from tests.test_viz import _arm_pixels, _chromium, _screenshot
-from tests.tools import CHROMIUM, need
+from exo_ilc.viz.scene import build_playback
+from tests.support.browser import arm_pixels, chromium, screenshot
+from tests.support.machine import CHROMIUM, need
+from tests.support.sessions import make_session, two_trial_session
 
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    work = tmp_path_factory.mktemp("report")
-    s = make_session(work / "S", duration=1.0)
-    plant, scenario = exoskeleton(work)
-    for k in (1, 2):
-        s.add(plant_trial(s, plant, scenario, work / f"trial_{k}.csv"))
-    s.exclude(2, "the patient <coughed> & moved")
-    return Session.open(s.root)
+    return two_trial_session(tmp_path_factory.mktemp("report"))
 
 
+@pytest.mark.slow
 def test_page_data_holds_what_the_page_draws(session):
     data = page_data(session)
     ref = session.reference
@@ -47,27 +41,29 @@ def test_page_data_holds_what_the_page_draws(session):
     assert data["next"]["file"] == session.records()[1]["ran_feedforward"]
 
 
+@pytest.mark.browser
 def test_the_report_is_one_self_contained_page(session, tmp_path):
     path = write_report(session.root, tmp_path / "report.html")
     text = path.read_text()
     assert not re.search(r"""(src|href)=["']?https?:""", text)  # nothing fetched at run time
     assert "<coughed>" not in text  # inlined data cannot close or open a tag
     need("chromium", CHROMIUM, "apt-get install chromium")
-    dom = _chromium(path, 5000, "--dump-dom").stdout
+    dom = chromium(path, 5000, "--dump-dom").stdout
     assert dom.count("<tr class=") == 2, dom[:2000]
     assert "excluded: the patient &lt;coughed&gt; &amp; moved" in dom
     assert "next trial runs" in dom and "<svg" in dom
     assert "<button" not in dom  # a record, not a control
 
 
+@pytest.mark.browser
 def test_the_session_playback_draws_the_arm(session, tmp_path):
     need("chromium", CHROMIUM, "apt-get install chromium")
-    data = PlaybackData.from_path(session.root)
+    data = playback_data(session.root)
     assert sorted(data.q) == [1, 2] and data.plant == "recorded"
     html = tmp_path / "play.html"
-    build_playback(PlaybackData.from_session(session.root, [2])).write_html(html)
-    early = _arm_pixels(_screenshot(html, tmp_path / "early.png", 500))
-    late = _arm_pixels(_screenshot(html, tmp_path / "late.png", 1500))
+    build_playback(session_playback(session.root, [2])).write_html(html)
+    early = arm_pixels(screenshot(html, tmp_path / "early.png", 500))
+    late = arm_pixels(screenshot(html, tmp_path / "late.png", 1500))
     assert early.sum() > 400 and late.sum() > 400
     assert (early ^ late).sum() > 100, "the arm does not move"
 
@@ -75,6 +71,6 @@ def test_the_session_playback_draws_the_arm(session, tmp_path):
 def test_playback_of_a_session_names_what_is_missing(tmp_path):
     s = make_session(tmp_path / "S")
     with pytest.raises(ExoIlcInputError, match="no trials recorded yet"):
-        PlaybackData.from_path(s.root)
+        playback_data(s.root)
     with pytest.raises(ExoIlcInputError, match="--plant is for runs"):
-        PlaybackData.from_path(s.root, plant="nonlinear")
+        playback_data(s.root, plant="nonlinear")

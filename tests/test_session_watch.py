@@ -13,7 +13,7 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import csv_bytes
 from exo_ilc.session.session import Session
 from exo_ilc.session.watch import check_watch_arguments, watch
-from tests.test_session import base_session, make_session, session_copy, synthetic_trial
+from tests.support.sessions import base_session, make_session, session_copy, synthetic_trial
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +32,7 @@ def _inbox(tmp_path):
     return inbox
 
 
+@pytest.mark.slow
 def test_a_trial_refused_because_the_session_is_busy_is_retried(session, tmp_path):
     inbox = _inbox(tmp_path)
     synthetic_trial(session, inbox / "busy.csv")

@@ -13,8 +13,8 @@ from exo_ilc.cli import main
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.urdf import build_models
-from tests.conftest import ARM_URDF
-from tests.test_session import synthetic_trial, write_reference
+from tests.support.robots import ARM_URDF
+from tests.support.sessions import synthetic_trial, write_reference
 
 ELBOW_LIMIT = r'<limit effort="30.0" velocity="10.0" lower="[^"]+" upper="[^"]+"/>'
 
@@ -67,6 +67,7 @@ def test_an_arm_that_cannot_be_driven_is_refused_naming_file_and_joint(
     assert len(out) == 1 and words in out[0], out
 
 
+@pytest.mark.slow
 def test_a_chain_with_thousands_of_fixed_links_after_it_loads(tmp_path):
     extra = "".join(
         f'<link name="x{i}"/><joint name="jx{i}" type="fixed"><parent link="'

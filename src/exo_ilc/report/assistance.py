@@ -149,8 +149,8 @@ def write_assistance(results, out: str | Path, band: float = DEFAULT_BAND) -> li
 
     Parameters
     ----------
-    results : list of CaseResult
-        What :func:`exo_ilc.sim.compare.compare` returns.
+    results : list of Case
+        What :func:`exo_ilc.studies.compare.compare` returns.
     out : path-like
         Output folder (exists).
     band : float

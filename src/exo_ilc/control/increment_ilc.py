@@ -163,9 +163,9 @@ class IncrementILC(LearningLaw):
         eight times; the prior's loop is the nominal PD's, stable).
         """
         lifted, fitted = self.model(trial)
-        # with a pre-filter (noisy encoders) the step answers the filtered error: the noise
-        # above the corner is not learned into the feedforward
-        error = self.estimator.filtered(trial.e)
+        # the step answers the measured error itself: filtering it too (tried at the
+        # pre-filter's 10 Hz with encoder noise) left 5e-3 rad where it reached 5.6e-4
+        error = trial.e
         if self.secant_pairs and len(self._inputs) > 1:
             U, D = secant_pairs(self._inputs, self._errors, self.secant_pairs)
             if U:

@@ -176,12 +176,20 @@ class IncrementILC(LearningLaw):
             try:
                 with np.errstate(all="ignore"):
                     step = lifted.norm_optimal_step(error, 1.0, self.r)
-                    moved = lifted.P(step) if np.all(np.isfinite(step)) else None
-                # a model whose own response to its step grows beyond 100 x the error it
-                # answers (an unstable estimate over the trial) predicts nothing: not used
+                    ok = np.all(np.isfinite(step))
+                    moved = lifted.P(step) if ok else None
+                    a = float(np.abs(step).max()) if ok else 0.0
+                    probe = lifted.P(np.full_like(step, a)) if ok else None
+                # a model whose response to its own step, or to a constant input as large,
+                # grows beyond what a free double integrator would do over the trial (an
+                # unstable estimate) predicts nothing: not used
+                T = self.N * self.dt
                 bound = 100.0 * float(np.abs(error).max()) + 1e-9
-                if moved is not None and np.all(np.isfinite(moved)):
-                    if float(np.abs(moved).max()) <= bound:
+                if moved is not None and np.all(np.isfinite(moved)) and np.all(np.isfinite(probe)):
+                    if (
+                        float(np.abs(moved).max()) <= bound
+                        and float(np.abs(probe).max()) <= 10.0 * a * T * T + 1e-9
+                    ):
                         self.fit_weight = weight
                         self._lifted = lifted
                         return step, fitted

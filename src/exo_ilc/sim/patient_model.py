@@ -41,7 +41,7 @@ from exo_ilc.dynamics.identification import Identification, PatientIdentifier
 from exo_ilc.dynamics.joint_models import JointModel, joint_columns
 from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along, inverse_dynamics_along
-from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.errors import ExoIlcInputError, UpdateRefused
 from exo_ilc.reference import Reference
 from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.plant import StateBound
@@ -321,6 +321,14 @@ class PatientModel:
         n = self.nominal
         return ArmModel(ident.model, n.collision_model, n.visual_model, n.urdf_path)
 
+    @staticmethod
+    def _unexplained(m, trial, q) -> np.ndarray:
+        """``qdd - ABA(q, qd, tau)`` of model ``m`` along the trial (its repeating part)."""
+        d = m.createData()
+        with np.errstate(all="ignore"):
+            aba = [pin.aba(m, d, q[i], trial.qd[i], trial.tau[i]) for i in range(len(q))]
+        return trial.qdd - np.array(aba)
+
     def warm_start(self, trials) -> int:
         """Add earlier trials to the identification without a model update.
 
@@ -379,22 +387,23 @@ class PatientModel:
         self.identifier.add_trial(trial.t, q, trial.tau, trial.qd, trial.qdd)
         ident = self.identifier.estimate()
         self.history.append(ident)
-        if self.distrusted_at is None and self.explains(ident):
+        finite = ident.eta is not None and bool(np.all(np.isfinite(ident.eta)))
+        if self.distrusted_at is None and self.explains(ident) and finite:
             self.accepted = ident
             eta = ident.eta
         else:  # keep the arm used so far; all it leaves unexplained repeats
             self.rejected.append(len(self.history))
-            m = self.identified_arm().model
-            d = m.createData()
-            eta = np.array(
-                [
-                    trial.qdd[i] - pin.aba(m, d, q[i], trial.qd[i], trial.tau[i])
-                    for i in range(q.shape[0])
-                ]
-            )
+            eta = self._unexplained(self.identified_arm().model, trial, q)
+            if not np.all(np.isfinite(eta)) and self.accepted is not None:
+                # an identified arm whose forward dynamics break along this trial (a
+                # non-physical fit of a patient that is no rigid arm): back to the prior
+                self.accepted, self.distrusted_at = None, len(self.history)
+                eta = self._unexplained(self.identified_arm().model, trial, q)
         self._identified_input = self.accepted is not None and self.accepted.trials >= 2
         patient = self.identified_arm()
         x0 = (q[0].copy(), trial.qd[0].copy())
+        if not np.all(np.isfinite(eta)):
+            raise UpdateRefused("the patient model's forward dynamics are not finite here")
         eta = _smooth(eta, o.disturbance_smoothing)
         info = {
             "identification_relative_residual": np.full(trial.n, ident.relative_residual),

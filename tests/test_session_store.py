@@ -152,3 +152,22 @@ def test_a_session_stored_without_hashes_still_opens_and_learns(session, tmp_pat
     rec_path.write_text(json.dumps(rec))
     result = Session.open(session.root).add(synthetic_trial(session, tmp_path / "b.csv", seed=7))
     assert result.trial == 2 and result.accepted
+
+
+def test_an_add_whose_record_cannot_be_written_leaves_no_orphan_file(tmp_path):
+    """A write that fails (here the new feedforward's place is taken by a folder; a full disk
+    does the same) leaves the session as it was: the trial file written before it is removed
+    again, no record is made, and the next add works once the fault is gone."""
+    from tests.support.sessions import make_session
+
+    s = make_session(tmp_path / "S")
+    s.add(synthetic_trial(s, tmp_path / "a.csv", seed=1))
+    before = tree_digest(s.root)
+    blocked = s.root / "feedforward" / "ff_000002.csv"
+    blocked.mkdir()  # the update's feedforward cannot be written
+    with pytest.raises(OSError):
+        s.add(synthetic_trial(s, tmp_path / "b.csv", seed=2))
+    blocked.rmdir()
+    assert tree_digest(s.root) == before
+    again = Session.open(s.root).add(tmp_path / "b.csv")
+    assert again.trial == 2 and not again.duplicate

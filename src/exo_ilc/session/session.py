@@ -585,12 +585,10 @@ class Session:
         }
         # Writes: content first (named by nothing yet), then the record (commit point),
         # then what is derived from the records.
-        self.store.put_trial(item.sha, item.raw)
-        if new_ff is not None:
-            self.store.put(next_name, new_ff)
-            if pred is not None:
-                self.store.put(safety.prediction_name(next_name), pred)
-        self.store.write_record(k, record)
+        files = {} if new_ff is None else {next_name: new_ff}
+        if pred is not None:
+            files[safety.prediction_name(next_name)] = pred
+        self.store.commit_trial(item.sha, item.raw, files, k, record)
         self.store.recover(self.meta, [*records, record])
         self._law_seen = (k, len(exclusions))
         return AddResult(k, reason is None, reason, False, record, path.name)

@@ -361,6 +361,42 @@ class SessionStore:
             atomic_write_bytes(path, raw)
         return path
 
+    def commit_trial(self, sha: str, raw: bytes, files: dict, k: int, record: dict) -> None:
+        """Write a trial, what it produced and its record -- or nothing, when a write fails.
+
+        The trial file and ``files`` (session-relative name -> bytes) come first, then the
+        record (the commit point). When a write fails (a full disk) the files this call
+        created are removed again, so a refused add leaves no orphan, and the error goes on.
+
+        Parameters
+        ----------
+        sha : str
+            The trial's sha256.
+        raw : bytes
+            The trial file.
+        files : dict
+            Other files to write before the record (feedforward, prediction).
+        k : int
+            Trial number.
+        record : dict
+        """
+        made = []
+        try:
+            for name, data in [(f"trials/{sha}.csv", raw), *files.items()]:
+                path = self.path(name)
+                if not path.exists():
+                    made.append(path)
+                if name.startswith("trials/"):
+                    self.put_trial(sha, raw)
+                else:
+                    self.put(name, data)
+            self.write_record(k, record)
+        except OSError:
+            for path in made:
+                with contextlib.suppress(OSError):
+                    path.unlink()
+            raise
+
     def put(self, name: str, data: bytes) -> Path:
         """Write a session-relative file atomically.
 

@@ -92,8 +92,6 @@ class IncrementILC(LearningLaw):
         self.dt, self.N = float(dt), int(n_samples)
         self.n = int(np.size(feedback.kp))
         self.rho = float(rho)
-        kp = float(np.mean(np.asarray(feedback.kp, float)))
-        self.r = self.rho * self.dt / kp**2
         self._estimator_args = (knots, prior_weight, smoothness, cutoff, forgetting)
         self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
         self._history = history
@@ -107,6 +105,11 @@ class IncrementILC(LearningLaw):
         self._last = None
         self.last_error: np.ndarray | None = None
         self.last_info: dict = {}
+
+    @property
+    def r(self) -> float:
+        """The step's input weight, ``rho dt / mean(Kp)^2`` (follows the trials' grid)."""
+        return self.rho * self.dt / float(np.mean(np.asarray(self.feedback.kp, float))) ** 2
 
     # ------------------------------------------------------------------ state
     def _torque(self, trial: TrialData) -> np.ndarray:
@@ -150,7 +153,10 @@ class IncrementILC(LearningLaw):
         tuple
             ``(LTVLifted, Increment)``.
         """
-        ctrl, nominal, t_q, t_v = self._parts(trial)
+        return self._model(self._parts(trial))
+
+    def _model(self, parts):
+        ctrl, nominal, t_q, t_v = parts
         fitted = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
         return increment_closed_loop(fitted, ctrl.A, t_q, t_v, self.dt, nominal.A), fitted
 
@@ -162,7 +168,8 @@ class IncrementILC(LearningLaw):
         bound: the estimate is then blended with the prior (halving its weight, at most
         eight times; the prior's loop is the nominal PD's, stable).
         """
-        lifted, fitted = self.model(trial)
+        parts = self._parts(trial)  # the controller and nominal arm along the trial, once
+        lifted, fitted = self._model(parts)
         # the step answers the measured error itself: filtering it too (tried at the
         # pre-filter's 10 Hz with encoder noise) left 5e-3 rad where it reached 5.6e-4
         error = trial.e
@@ -170,7 +177,7 @@ class IncrementILC(LearningLaw):
             U, D = secant_pairs(self._inputs, self._errors, self.secant_pairs)
             if U:
                 lifted = SecantLifted(lifted, U, D, cg_iterations=30)
-        ctrl_prior = None
+        ctrl, nominal, t_q, t_v = parts
         weight = 1.0
         for _ in range(9):
             try:
@@ -195,9 +202,6 @@ class IncrementILC(LearningLaw):
                         return step, fitted
             except (np.linalg.LinAlgError, ExoIlcInputError):
                 pass
-            if ctrl_prior is None:
-                ctrl_prior = self._parts(trial)
-            ctrl, nominal, t_q, t_v = ctrl_prior
             weight *= 0.5 if weight > 1 / 128 else 0.0
             prior = (nominal.A, nominal.dv, nominal.dq)
             mixed = [
@@ -230,8 +234,6 @@ class IncrementILC(LearningLaw):
         if trial.t.size != self.N and self.estimator.k == 0:
             # the run's trials are on another grid than the context said: start on theirs
             self.N, self.dt = trial.t.size, float(trial.t[1] - trial.t[0])
-            kp = float(np.mean(np.asarray(self.feedback.kp, float)))
-            self.r = self.rho * self.dt / kp**2
             self.estimator = IncrementEstimator(self.N, self.n, self.dt, *self._estimator_args)
         elif trial.t.size != self.N:
             raise ExoIlcInputError(

@@ -116,35 +116,8 @@ def _check_finite(robot: yourdfpy.Robot, where: str) -> None:
                 raise ExoIlcInputError(f"{where}: link {link.name!r}: {key} is not finite")
 
 
-def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain:
-    """Extract the Rodrigues data of a serial chain of revolute and prismatic joints.
-
-    Parameters
-    ----------
-    urdf_or_path : yourdfpy.URDF or path-like
-        The robot. A path is loaded with :func:`exo_ilc.urdf.load_urdf` (physical checks).
-
-    Returns
-    -------
-    SerialChain
-
-    Raises
-    ------
-    ExoIlcInputError
-        A joint origin, axis or limit, or a link's inertial, that is not finite (a path is
-        checked number by number by :func:`~exo_ilc.urdf.load_urdf` first).
-    UnsupportedChainError
-        For a branching tree (two subtrees that both contain movable joints), a continuous
-        joint (nq = 2 != nv = 1 in Pinocchio), a floating or planar joint, a mimic joint, or a
-        robot without movable joints. The message names the joint or link.
-    """
-    if isinstance(urdf_or_path, yourdfpy.URDF):
-        urdf, where = urdf_or_path, urdf_or_path.robot.name
-    else:
-        urdf, where = load_urdf(urdf_or_path), str(urdf_or_path)
-    robot = urdf.robot
-    _check_finite(robot, where)
-    links = {link.name: link for link in robot.links}
+def _children(robot: yourdfpy.Robot, links: dict, where: str) -> dict[str, list]:
+    """The joints hanging from each link; joints the Rodrigues model cannot take refused."""
     children: dict[str, list[yourdfpy.Joint]] = {name: [] for name in links}
     for joint in robot.joints:
         if joint.type in ("continuous",):
@@ -158,12 +131,20 @@ def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain
                 "one-degree-of-freedom kinematic pair, which the Rodrigues model requires"
             )
         children[joint.parent].append(joint)
+    return children
+
+
+def _walk(links: dict, children: dict, root: str, where: str):
+    """Follow the chain from ``root``: its movable joints and the parts of every body.
+
+    Returns the joints' names, world axes, kinds, world positions and limits (lower, upper,
+    velocity, effort), and per body the (m, com, J) of the links it is merged from. Links
+    hanging from fixed joints with no movable joint below belong to the body they hang
+    from; a second branch leading to movable joints is refused.
+    """
 
     def has_movable(link_name: str) -> bool:
         return any(j.type in _MOVABLE or has_movable(j.child) for j in children[link_name])
-
-    roots = set(links) - {j.child for j in robot.joints}
-    root = urdf.base_link if urdf.base_link in roots else sorted(roots)[0]
 
     names, axes, xi, joints_pos, lims = [], [], [], [], []
     bodies: list[list] = []  # per body: list of (m, com, J)
@@ -221,6 +202,42 @@ def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain
         )
         current_body = []
         bodies.append(current_body)
+    return names, axes, xi, joints_pos, lims, bodies
+
+
+def serial_chain(urdf_or_path: yourdfpy.URDF | str | os.PathLike) -> SerialChain:
+    """Extract the Rodrigues data of a serial chain of revolute and prismatic joints.
+
+    Parameters
+    ----------
+    urdf_or_path : yourdfpy.URDF or path-like
+        The robot. A path is loaded with :func:`exo_ilc.urdf.load_urdf` (physical checks).
+
+    Returns
+    -------
+    SerialChain
+
+    Raises
+    ------
+    ExoIlcInputError
+        A joint origin, axis or limit, or a link's inertial, that is not finite (a path is
+        checked number by number by :func:`~exo_ilc.urdf.load_urdf` first).
+    UnsupportedChainError
+        For a branching tree (two subtrees that both contain movable joints), a continuous
+        joint (nq = 2 != nv = 1 in Pinocchio), a floating or planar joint, a mimic joint, or a
+        robot without movable joints. The message names the joint or link.
+    """
+    if isinstance(urdf_or_path, yourdfpy.URDF):
+        urdf, where = urdf_or_path, urdf_or_path.robot.name
+    else:
+        urdf, where = load_urdf(urdf_or_path), str(urdf_or_path)
+    robot = urdf.robot
+    _check_finite(robot, where)
+    links = {link.name: link for link in robot.links}
+    children = _children(robot, links, where)
+    roots = set(links) - {j.child for j in robot.joints}
+    root = urdf.base_link if urdf.base_link in roots else sorted(roots)[0]
+    names, axes, xi, joints_pos, lims, bodies = _walk(links, children, root, where)
     if not names:
         raise UnsupportedChainError(f"{where}: the robot has no revolute or prismatic joint")
     for joint in robot.joints:

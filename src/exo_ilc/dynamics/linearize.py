@@ -75,10 +75,19 @@ def closed_loop_jacobians(
     kv = np.broadcast_to(np.asarray(kv, float), (n,))
     K = np.hstack([np.diag(kp), np.diag(kv)])  # du/dx = -K
     h = float(dt)
+    Fq, Fv, Fu = _stage_derivatives(patient, controller, h, q, qd, u, eta)
+    return _through_the_stages(Fq, Fv, Fu, K, h)
+
+
+def _stage_derivatives(patient, controller, h, q, qd, u, eta):
+    """Per sample and RK4 stage: ``Fq, Fv`` = d a / d(q_s, qd_s) at fixed u, ``Fu`` = d a / d u.
+
+    Each (N, 4, n, n); the stages are those of the step the plant takes from every sample.
+    """
+    N, n = q.shape
     pd, cd = patient.createData(), controller.createData()
     rnea, aba = pin.rnea, pin.aba
     rnea_d, aba_d = pin.computeRNEADerivatives, pin.computeABADerivatives
-    # Stage derivatives: Fq, Fv = d a / d(q_s, qd_s) at fixed u, Fu = d a / d u.
     Fq = np.empty((N, 4, n, n))
     Fv = np.empty((N, 4, n, n))
     Fu = np.empty((N, 4, n, n))
@@ -101,8 +110,15 @@ def closed_loop_jacobians(
         a3 = stage(q3, v3, 2)
         q4, v4 = x_q + h * x_v + 0.5 * h * h * a2, x_v + h * a3
         stage(q4, v4, 3)
+    return Fq, Fv, Fu
 
-    # Chain rule through the stages, vectorized over the samples.
+
+def _through_the_stages(Fq, Fv, Fu, K, h):
+    """A, B from the stage derivatives: the chain rule through RK4, vectorized over samples.
+
+    ``K`` = [diag(kp) diag(kv)] (du/dx = -K), ``h`` the step.
+    """
+    N, _, n, _ = Fq.shape
     eye, zero = np.eye(n), np.zeros((n, n))
     Iq = np.broadcast_to(np.hstack([eye, zero]), (N, n, 2 * n))  # d q / d x
     Iv = np.broadcast_to(np.hstack([zero, eye]), (N, n, 2 * n))  # d qd / d x

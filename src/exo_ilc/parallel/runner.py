@@ -472,16 +472,7 @@ def run_tasks(
                 pass
             elif serial or (serial is None and scheduler is None and workers == 1):
                 outcome.where = "serial"
-                for task in tasks:
-                    try:
-                        with listening(counter.listener(task.key)):
-                            result = task.fn(*task.args)
-                    except Exception as exc:  # reported, the others go on
-                        stop = finish(task, exc=exc, tb=traceback.format_exc())
-                    else:
-                        stop = finish(task, result)
-                    if stop:
-                        break
+                _run_serial(tasks, finish, counter)
             else:
                 _run_dask(
                     tasks, workers, scheduler, dashboard, connect_timeout, finish, outcome, counter
@@ -492,6 +483,23 @@ def run_tasks(
         bar.close()
         outcome.seconds = time.perf_counter() - start
     return outcome
+
+
+def _run_serial(tasks: list[Task], finish, counter: StepCounter) -> None:
+    """Run the tasks one after another in this process until ``finish`` says stop.
+
+    A task that raises is reported through ``finish`` and the others go on.
+    """
+    for task in tasks:
+        try:
+            with listening(counter.listener(task.key)):
+                result = task.fn(*task.args)
+        except Exception as exc:  # reported, the others go on
+            stop = finish(task, exc=exc, tb=traceback.format_exc())
+        else:
+            stop = finish(task, result)
+        if stop:
+            break
 
 
 def _run_dask(

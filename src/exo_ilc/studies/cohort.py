@@ -295,6 +295,35 @@ def _claim_folder(out: Path, manifest: Path) -> dict | None:
     return before
 
 
+def _open_store(out: Path, settings: CohortSettings, resume: bool) -> TaskStore:
+    """The task store in ``out``, with ``cohort.json`` written for ``settings``.
+
+    With ``resume`` the stored results are kept, and refused when an earlier run wrote them
+    with other settings; without it they are discarded.
+    """
+    manifest = out / "cohort.json"
+    before = _claim_folder(out, manifest)
+    out.mkdir(parents=True, exist_ok=True)
+    store = TaskStore(out / "tasks")
+    described = settings.describe()
+    if resume and before is not None:
+
+        def canon(x):  # as JSON text: NaN (a schedule's hole) equals NaN
+            return json.dumps(x, sort_keys=True, allow_nan=True)
+
+        if canon(before) != canon(described):
+            diff = sorted(k for k in described if canon(before.get(k)) != canon(described[k]))
+            raise ExoIlcInputError(
+                f"--resume: {manifest} was written with other settings ({', '.join(diff)}); "
+                "rerun without --resume or with the same settings"
+            )
+    elif not resume:
+        store.clear()
+    text = json.dumps(described, indent=2, sort_keys=True, allow_nan=True) + "\n"
+    atomic_write_bytes(manifest, text.encode())
+    return store
+
+
 def run_cohort(
     out,
     patients: int,
@@ -358,26 +387,7 @@ def run_cohort(
     settings = CohortSettings(scenario.config, iterations, seed, population, base_dir)
     cohort = draw_patients(patients, seed, settings.population)
     out = Path(out)
-    manifest = out / "cohort.json"
-    before = _claim_folder(out, manifest)
-    out.mkdir(parents=True, exist_ok=True)
-    store = TaskStore(out / "tasks")
-    described = settings.describe()
-    if resume and before is not None:
-
-        def canon(x):  # as JSON text: NaN (a schedule's hole) equals NaN
-            return json.dumps(x, sort_keys=True, allow_nan=True)
-
-        if canon(before) != canon(described):
-            diff = sorted(k for k in described if canon(before.get(k)) != canon(described[k]))
-            raise ExoIlcInputError(
-                f"--resume: {manifest} was written with other settings ({', '.join(diff)}); "
-                "rerun without --resume or with the same settings"
-            )
-    elif not resume:
-        store.clear()
-    text = json.dumps(described, indent=2, sort_keys=True, allow_nan=True) + "\n"
-    atomic_write_bytes(manifest, text.encode())
+    store = _open_store(out, settings, resume)
     tasks = cohort_tasks(cohort, laws, settings)
     done = {key for key in store.valid_keys() if _stored_row(store, key)}
     todo = [t for t in tasks if t.key not in done]

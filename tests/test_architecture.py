@@ -237,7 +237,6 @@ MAX_FUNCTION_LINES = 100
 LONG_FUNCTIONS: dict[str, int] = {
     "exo_ilc.dynamics.identification:PatientIdentifier.estimate": 188,
     "exo_ilc.sim.learning:run_learning": 177,
-    "exo_ilc.control.qp:LiftedQP.__init__": 119,
     "exo_ilc.session.watch:watch": 118,
     "exo_ilc.session.create:plan_session": 114,
     "exo_ilc.session.serve:serve": 109,

@@ -162,46 +162,12 @@ class LiftedQP:
         for j in range(n):
             diag[self._iu(j)] = self.r
             diag[self._iq(j)] = self.q
-        # Unknowns scaled to comparable size (y = x / s): dq in rad, dt dv, dt^2 du; the
-        # state equations' coefficients are then all O(1), which ADMM needs.
-        scale = np.ones(nv)
-        for j in range(n):
-            scale[self._iu(j)] = 1.0
-            scale[self._iv(j)] = 1.0
-        self._s = scale
-        self._P = sp.diags(2.0 * diag * scale * scale, format="csc")
+        # The solver's unknowns are y = x / s; s = 1: du, dq and dv enter unscaled.
+        self._s = np.ones(nv)
+        self._P = sp.diags(2.0 * diag * self._s * self._s, format="csc")
         # --- equality rows: state equations ---
-        rows, cols, vals = [], [], []
-        G = np.array([self.dt * self.dt / 2, self.dt])
-        self._G = G
-        k1 = np.arange(1, N)
-        for j in range(n if self.coupled else 0):
-            # x = (dq_1..dq_n, dv_1..dv_n): state s is row block s; A_k, B_k per trial.
-            for s, ix in ((0, self._iq(j)), (1, self._iv(j))):
-                base = 2 * N * j + s * N
-                rows += [base + np.arange(N)]
-                cols += [ix]
-                vals += [np.ones(N)]
-                for t in range(2 * n):
-                    rows += [base + k1]
-                    cols += [(self._iq if t < n else self._iv)(t % n)[k1 - 1]]
-                    vals += [np.ones(N - 1)]  # placeholders: set per trial
-                for i in range(n):
-                    rows += [base + k1]
-                    cols += [self._iu(i)[k1 - 1]]
-                    vals += [np.ones(N - 1)]  # placeholders: set per trial
-        for j in range(0 if self.coupled else n):
-            F, *_ = closed_loop_filters(self.dt, float(self.kp[j]), float(self.kv[j]))
-            iu, iq, iv = self._iu(j), self._iq(j), self._iv(j)
-            r0 = 2 * N * j
-            for s, (ix, Fr, g) in enumerate(((iq, F[0], G[0]), (iv, F[1], G[1]))):
-                base = r0 + s * N
-                rows += [base + np.arange(N)]
-                cols += [ix]
-                vals += [np.ones(N)]
-                rows += [base + k1] * 3
-                cols += [iq[k1 - 1], iv[k1 - 1], iu[k1 - 1]]
-                vals += [np.full(N - 1, -Fr[0]), np.full(N - 1, -Fr[1]), np.full(N - 1, -g)]
+        self._G = np.array([self.dt * self.dt / 2, self.dt])
+        rows, cols, vals = self._coupled_rows() if self.coupled else self._decoupled_rows()
         self.n_eq = 2 * n * N
         # --- torque rows: sample k, joint i; pattern fixed, values set per trial ---
         k = np.arange(N)
@@ -212,23 +178,9 @@ class LiftedQP:
                     self._trow.append(self.n_eq + i * N + k)
                     self._tcol.append(ix)
                     self._tkind.append((i, j, kind))
-        rows += self._trow
-        cols += self._tcol
-        vals += [np.ones(N)] * len(self._trow)
         self.m = self.n_eq + n * N
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        self._n_eq_nnz = sum(v.size for v in vals[: len(vals) - len(self._trow)])
-        vals = np.concatenate(vals)
-        # Permutation from our entry order to CSC data order (to update values in place).
-        self._colscale = self._s[cols]
-        order = sp.csc_matrix(
-            (np.arange(1, vals.size + 1, dtype=float), (rows, cols)), shape=(self.m, nv)
-        )
-        self._perm = order.data.astype(np.int64) - 1
-        self._Acsc = sp.csc_matrix(
-            ((vals * self._colscale)[self._perm], order.indices, order.indptr), shape=(self.m, nv)
-        )
-        self._vals = vals
+        self._n_eq_nnz = sum(v.size for v in vals)
+        self._assemble(rows + self._trow, cols + self._tcol, vals + [np.ones(N)] * len(self._trow))
         self._osqp = osqp.OSQP()
         self._settings = {
             "eps_abs": as_number("OSQP eps_abs", eps_abs, 0.0),
@@ -249,6 +201,64 @@ class LiftedQP:
             scaling=10,
         )
         self._y = None
+
+    def _coupled_rows(self):
+        """The state equations' entries of a coupled LTV model: pattern, values per trial.
+
+        x = (dq_1..dq_n, dv_1..dv_n): state s of joint j is row block 2 N j + s N; the
+        entries of A_k, B_k are placeholders set by every :meth:`solve`.
+        """
+        n, N = self.n, self.N
+        rows, cols, vals = [], [], []
+        k1 = np.arange(1, N)
+        for j in range(n):
+            for s, ix in ((0, self._iq(j)), (1, self._iv(j))):
+                base = 2 * N * j + s * N
+                rows += [base + np.arange(N)]
+                cols += [ix]
+                vals += [np.ones(N)]
+                for t in range(2 * n):
+                    rows += [base + k1]
+                    cols += [(self._iq if t < n else self._iv)(t % n)[k1 - 1]]
+                    vals += [np.ones(N - 1)]  # placeholders: set per trial
+                for i in range(n):
+                    rows += [base + k1]
+                    cols += [self._iu(i)[k1 - 1]]
+                    vals += [np.ones(N - 1)]  # placeholders: set per trial
+        return rows, cols, vals
+
+    def _decoupled_rows(self):
+        """The state equations' entries of the per-joint LTI loops (fixed for every trial)."""
+        n, N, G = self.n, self.N, self._G
+        rows, cols, vals = [], [], []
+        k1 = np.arange(1, N)
+        for j in range(n):
+            F, *_ = closed_loop_filters(self.dt, float(self.kp[j]), float(self.kv[j]))
+            iu, iq, iv = self._iu(j), self._iq(j), self._iv(j)
+            r0 = 2 * N * j
+            for s, (ix, Fr, g) in enumerate(((iq, F[0], G[0]), (iv, F[1], G[1]))):
+                base = r0 + s * N
+                rows += [base + np.arange(N)]
+                cols += [ix]
+                vals += [np.ones(N)]
+                rows += [base + k1] * 3
+                cols += [iq[k1 - 1], iv[k1 - 1], iu[k1 - 1]]
+                vals += [np.full(N - 1, -Fr[0]), np.full(N - 1, -Fr[1]), np.full(N - 1, -g)]
+        return rows, cols, vals
+
+    def _assemble(self, rows, cols, vals) -> None:
+        """The constraint matrix (CSC) and the map from entry order to its data (set in place)."""
+        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        self._colscale = self._s[cols]
+        order = sp.csc_matrix(
+            (np.arange(1, vals.size + 1, dtype=float), (rows, cols)), shape=(self.m, self.nv)
+        )
+        self._perm = order.data.astype(np.int64) - 1
+        self._Acsc = sp.csc_matrix(
+            ((vals * self._colscale)[self._perm], order.indices, order.indptr),
+            shape=(self.m, self.nv),
+        )
+        self._vals = vals
 
     def _iu(self, j):
         return 3 * self.N * j + np.arange(self.N)

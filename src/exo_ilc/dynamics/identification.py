@@ -47,7 +47,9 @@ inertias alone.
 Beside inertia, optionally: joint friction, passive moments and a smooth residual
 (:mod:`exo_ilc.dynamics.joint_models`). The body parameters live in
 :mod:`exo_ilc.dynamics.inertia`, the result in :mod:`exo_ilc.dynamics.identified`, measured
-data in :mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here.
+data in :mod:`exo_ilc.dynamics.trial_data`; their public names are importable from here. The
+residuals are evaluated in :mod:`exo_ilc.dynamics.fit_residuals`, the staged least-squares
+solve in :mod:`exo_ilc.dynamics.fit_stages`.
 """
 
 from __future__ import annotations
@@ -57,11 +59,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 import scipy.linalg
-from scipy.optimize import least_squares
 
 from exo_ilc.dynamics.compiled_regressor import CompiledChain
 from exo_ilc.dynamics.fit_residuals import TrialResiduals
-from exo_ilc.dynamics.identified import Identification, unidentified_parameters
+from exo_ilc.dynamics.fit_stages import StagedFit
+from exo_ilc.dynamics.identified import Identification
 from exo_ilc.dynamics.inertia import (
     PARAMETER_NAMES,
     inertia_from_log_cholesky,
@@ -395,128 +397,45 @@ class PatientIdentifier(TrialResiduals):
         theta0 = self._theta if warm else self._prior_theta
         acc = np.stack([tr.qdd[:: self.stride] for tr in self._trials])
         acc_scale = float(np.sqrt(np.mean(self._scaled_rows(acc, w) ** 2)))
-        messages = []
-        K = len(self._trials)
         if acc_scale <= 1e-12:  # a still trial: scale by what the prior leaves instead
             r0, _ = self._residuals(theta0, False)
             acc_scale = float(np.sqrt(np.mean(self._scaled_rows(r0, w) ** 2)))
-        if self.disturbance == "repeating" and K < 2:
+        if self.disturbance == "repeating" and len(self._trials) < 2:
             acc_scale = 0.0
-        p = self._theta_size
         nrows = int(np.prod(acc.shape))
         data_scale = 1.0 / (acc_scale * np.sqrt(nrows)) if acc_scale > 0 else 0.0
-        cache: dict = {}
-
-        def evaluate(theta, prior):
-            # prior = (R, c): prior rows R (scaled) pulling phi towards c (rows' own centres).
-            R, c = prior
-            key = theta.tobytes() + R.tobytes() + c.tobytes()
-            if key not in cache:
-                cache.clear()
-                r, G = self._residuals(theta, True)
-                with np.errstate(over="ignore", invalid="ignore"):
-                    pi, dpi = self._pi_and_jac(theta)
-                if not (np.all(np.isfinite(pi)) and np.all(np.isfinite(dpi))):
-                    # An extreme trial step (overflowing exp): large finite residuals make
-                    # the optimizer step back.
-                    pi = np.where(np.isfinite(pi), pi, 1e10)
-                    dpi = np.where(np.isfinite(dpi), dpi, 0.0)
-                # r = qdd - FD and d FD / d pi = -A^-1 Y, so d r / d pi = +A^-1 Y = G.
-                W = R / self._scale
-                res = np.concatenate([data_scale * self._scaled_rows(r, w).ravel(), W @ pi - c])
-                J = np.vstack(
-                    [data_scale * (self._scaled_rows(G, w).reshape(-1, p) @ dpi), W @ dpi]
-                )
-                cache[key] = (res, J, G)
-            return cache[key]
-
-        def rows(R, centre):
-            return R, (R / self._scale) @ centre
-
-        def stack(*priors):
-            return np.vstack([a for a, _ in priors]), np.concatenate([b for _, b in priors])
-
-        def solve(theta_start, prior, tol=1e-12, evaluations=None):
-            sol = least_squares(
-                lambda th: evaluate(th, prior)[0],
-                theta_start,
-                jac=lambda th: evaluate(th, prior)[1],
-                method="lm",
-                x_scale="jac",
-                xtol=tol,
-                ftol=max(tol, 1e-10),
-                gtol=tol * 1e-2,
-                max_nfev=evaluations or self.max_evaluations,
-            )
-            return sol.x, evaluate(sol.x, prior)
-
-        def excitation(G):
-            Gs = self._scaled_rows(G, w).reshape(-1, p) * self._scale
-            _, sv, vt = np.linalg.svd(Gs, full_matrices=False)
-            rank = int(np.sum(sv > self.rank_tolerance * sv[0])) if sv[0] > 0 else 0
-            return Gs, sv, vt, rank
-
-        weak = rows(np.diag(np.sqrt(np.maximum(self.prior_weight, self._ridge))), self._prior_pi)
-        estimable = np.zeros(p, bool)
-        rank = 0
-        unidentified = None
-        nprior = p
+        fit = StagedFit(self, w, data_scale)
         if acc_scale > 0:
-            # 1) a moderate prior on everything (fast, slightly biased); 2) continuation:
-            # the structural null directions (no effect on the dynamics of these motions)
-            # pulled moderately towards the prior, then anchored weakly where that left
-            # them, the weak prior elsewhere -- well conditioned, and unbiased in the end
-            # (holding them firmly at the prior can contradict physical consistency: the
-            # null components are not free once the identifiable ones are fixed);
-            # 3) excitation and noise at that fit (SVD of the scaled regressor of the
-            # residuals) and, if some directions are excited too weakly for the noise, a
-            # refit with them held at the prior.
-            moderate = rows(np.sqrt(self.start_weight) * np.eye(p), self._prior_pi)
-            theta, (res, J, G) = solve(theta0, moderate, tol=1e-6, evaluations=20)
-            held = None
-            for stage in range(2):
-                steps = ((self.start_weight, 1e-8, True), (1e-4 * self.start_weight, 1e-12, False))
-                for anchor_weight, tol, at_prior in steps:
-                    Gs, sv, vt, rank = excitation(G)
-                    phi, _ = self._pi_and_jac(theta)
-                    centre = self._prior_pi if at_prior else phi
-                    prior = stack(weak, rows(np.sqrt(anchor_weight) * vt[rank:], centre))
-                    if held is not None:
-                        prior = stack(prior, held)
-                    theta, (res, J, G) = solve(theta, prior, tol=tol)
-                nprior = prior[0].shape[0]
-                if stage == 1:
-                    break
-                dof = max(Gs.shape[0] - rank, 1)
-                sigma = float(np.sqrt(np.sum((res[:-nprior] / data_scale) ** 2) / dof))
-                good = (np.arange(sv.size) < rank) & (sigma < self.max_relative_error * sv)
-                n_good = int(good.sum())
-                # Name a basis of the estimable combinations: QR with column pivoting.
-                _, _, piv = scipy.linalg.qr(Gs, mode="economic", pivoting=True)
-                estimable[piv[:n_good]] = True
-                unidentified = unidentified_parameters(
-                    Gs, piv, rank, n_good, self.parameter_names, self.rank_tolerance
-                )
-                if n_good == rank:
-                    break
-                held = rows(np.sqrt(self.rho_fixed) * vt[n_good:rank], self._prior_pi)
+            theta, res, J, rank, estimable, unidentified = fit.staged(theta0)
+            messages = [] if unidentified is None else list(unidentified.messages())
         else:
-            theta = self._prior_theta.copy()
-            res, J, G = evaluate(theta, rows(np.sqrt(self.rho_fixed) * np.eye(p), self._prior_pi))
+            theta, rank, estimable = self._prior_theta.copy(), 0, np.zeros(fit.p, bool)
+            prior = fit.rows(np.sqrt(self.rho_fixed) * np.eye(fit.p), self._prior_pi)
+            res, J, _ = fit.evaluate(theta, prior)
             if self.disturbance == "repeating":
-                messages.append(
+                messages = [
                     "one trial cannot separate the repeating disturbance from the model: "
                     "every parameter held at the prior"
-                )
+                ]
             else:
-                messages.append(
+                messages = [
                     "the trials show nothing the prior does not explain: every parameter "
                     "held at the prior (" + ", ".join(self.parameter_names) + ")"
-                )
+                ]
         self._theta = theta
         self._set_theta(theta)
-        ndata = nrows
-        fitted = res[:ndata] / data_scale if acc_scale > 0 else np.zeros(1)
+        return self._identification(
+            theta, res, J, w, (acc_scale, data_scale, nrows), rank, estimable, messages
+        )
+
+    def _identification(self, theta, res, J, w, scales, rank, estimable, messages):
+        """The result at the fit ``theta``.
+
+        Its residual against the prior's, the standard errors (prior rows included), what
+        each part explains and eta along the last trial.
+        """
+        acc_scale, data_scale, nrows = scales
+        fitted = res[:nrows] / data_scale if acc_scale > 0 else np.zeros(1)
         residual_rms = float(np.sqrt(np.sum(fitted**2) / nrows)) if acc_scale > 0 else 0.0
         relative = residual_rms / acc_scale if acc_scale > 0 else 0.0
         prior_relative = 0.0
@@ -527,14 +446,12 @@ class PatientIdentifier(TrialResiduals):
         # Covariance of pi: sigma^2 (J^T J)^+ in theta (prior rows included), mapped to pi.
         pi, dpi = self._pi_and_jac(theta)
         dof = max(nrows - rank, 1)
-        sigma2 = float(np.sum(res[:ndata] ** 2) / dof)
+        sigma2 = float(np.sum(res[:nrows] ** 2) / dof)
         _, sv, vt = np.linalg.svd(J, full_matrices=False)
         keep = sv > 1e-12 * sv[0]
         cov_theta = sigma2 * (vt[keep].T / sv[keep] ** 2) @ vt[keep]
         se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", dpi, cov_theta, dpi), 0.0))
         se[~estimable] = np.inf
-        if acc_scale > 0 and unidentified is not None:
-            messages.extend(unidentified.messages())
         explained = self._explained(theta, w, acc_scale, relative, prior_relative)
         last = self._trials[-1]
         tau = last.tau - self.joint_torque(last.q, last.qd)
@@ -561,6 +478,6 @@ class PatientIdentifier(TrialResiduals):
             relative_residual=relative,
             eta=eta,
             prior_relative_residual=prior_relative,
-            trials=K,
+            trials=len(self._trials),
             messages=tuple(messages),
         )

@@ -47,7 +47,7 @@ def windup(
     for sc in scenarios.split(",") if scenarios else SCEN:
         for law in names:
             t = time.time()
-            r = run_case(law, sc, int(iterations), anti_windup=mode)
+            r = run_case(law, sc, int(iterations), override={"nonlinear": {"anti_windup": mode}})
             done.append(r)
             if not r.run.iterations:
                 summary[f"{mode}/{law}/{sc}"] = {"iterations": 0, "stopped": r.run.stopped}
@@ -234,7 +234,10 @@ def figure(out: Path, iterations: str = "50"):
             ("constrained_norm_optimal", "constrained_norm_optimal", None),
         ):
             plant = build_plant(sc, "nonlinear", arms)
-            law, fb = build_law(sc, name, {}, torque_providers(arms, plant), mode)
+            wound = (
+                sc if mode is None else sc.overridden({"nonlinear": {"anti_windup": mode}}, "mode")
+            )
+            law, fb = build_law(wound, name, {}, torque_providers(arms, plant))
             runs[label] = run_learning(plant, law, fb, ref, iterations, keep=keep)
         tmap = ComputedTorqueMap(arms.nominal, plant.effort_limit, state_derivatives=False)
         limit = plant.effort_limit

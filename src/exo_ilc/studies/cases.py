@@ -70,7 +70,6 @@ def run_case(
     seed: int = 0,
     config: dict | None = None,
     workdir: str | None = None,
-    anti_windup: str | None = None,
     base_dir: str | None = None,
     *,
     override: dict | None = None,
@@ -94,14 +93,13 @@ def run_case(
         The user's scenario configuration (default the paper's); never modified.
     workdir : str, optional
         Folder to write the arms' URDF files into; by default they are built in memory.
-    anti_windup : {"freeze", "project", "off"}, optional
-        Override of the scenario's ``[nonlinear] anti_windup`` (acts where it saturates).
     base_dir : str, optional
         Folder the configuration's relative file names (reference, URDF) are resolved from:
         the scenario file's, wherever the worker runs.
     override : dict, optional
         Scenario keys set on top of the robustness scenario (e.g. another mismatch, or a
-        shorter ``run.duration``); validated like a scenario file.
+        shorter ``run.duration``, or ``{"nonlinear": {"anti_windup": "off"}}``); validated
+        like a scenario file.
     params : dict, optional
         The law's gains; default the scenario's ``[law.params]`` for the scenario's own law,
         the law's defaults for any other.
@@ -121,9 +119,7 @@ def run_case(
     if override:
         case = case.overridden(override, f"{case.source} + override")
     folder = None if workdir is None else f"{workdir}/{scenario}_{law}"
-    setup = setup_run(
-        case, law=law, params=params, seed=seed, anti_windup=anti_windup, workdir=folder
-    )
+    setup = setup_run(case, law=law, params=params, seed=seed, workdir=folder)
     run = setup.run(iterations, progress=progress)
     if not models:
         return Case(law, scenario, setup.plant.name, run)

@@ -140,7 +140,6 @@ def compare(
     progress: bool = True,
     config: dict | None = None,
     scheduler: str | None = None,
-    anti_windup: str | None = None,
     base_dir: str | None = None,
 ) -> list[Case]:
     """Run every law on every scenario, through :func:`exo_ilc.parallel.runner.run_tasks`.
@@ -167,7 +166,7 @@ def compare(
         Task(
             f"{sc}.{law}",
             run_case,
-            (law, sc, iterations, seed, config, workdir, anti_windup, base_dir),
+            (law, sc, iterations, seed, config, workdir, base_dir),
             f"law {law}, scenario {sc}",
             trials=iterations,
         )

@@ -235,7 +235,6 @@ MAX_FUNCTION_LINES = 100
 #: Functions still over the limit (their length now), being split along their seams: this
 #: list only shrinks, and a function that got shorter must have its number lowered.
 LONG_FUNCTIONS: dict[str, int] = {
-    "exo_ilc.sim.learning:run_learning": 177,
     "exo_ilc.session.watch:watch": 118,
     "exo_ilc.session.create:plan_session": 114,
     "exo_ilc.session.serve:serve": 109,

@@ -239,7 +239,7 @@ def run_learning(
     if stop_within is not None and not (np.isfinite(stop_within) and stop_within > 0):
         raise ExoIlcInputError(f"stop tolerance must be a positive number, got {stop_within!r}")
     keep = {int(k) for k in keep} | {1, int(iterations)}
-    n, dt = reference.n, reference.dt
+    n = reference.n
     offset = np.zeros(n) if initial_offset is None else np.asarray(initial_offset, float)
     if offset.shape != (n,):
         raise ExoIlcInputError(f"initial offset must have shape ({n},), got {offset.shape}")
@@ -255,16 +255,54 @@ def run_learning(
     if getattr(plant, "engine", None) == "compiled":  # its first trial may compile
         first_note = "trial 1 compiles the numba kernels unless cached: time left from trial 2"
         bar.set_postfix_str(first_note, refresh=True)
+    step = _Iteration(
+        plant, law, feedback, reference, offset, offset_for, eta_for, measure, patient, before_trial
+    )
+    history = _learn(run, step, u_ff, bar, keep, stop_within, bool(first_note))
+    bar.close()
+    _store_records(run, history, n)
+    return run
 
-    def iteration(k, u_ff):
-        """One trial and the law's update: the iteration's row and the next feedforward."""
-        off = offset if offset_for is None else np.asarray(offset_for(k), float)
+
+@dataclass(frozen=True)
+class _Trial:
+    """One completed iteration: its rows of the records and what the run keeps of it."""
+
+    rows: dict  # the iteration's row of every RECORD_KEYS record, (n,) each
+    saturated: object  # the plant's count of saturated samples
+    effort: dict | None  # "robot", "patient": int |tau| dt per joint, with a torque
+    data: TrialData
+    torque: np.ndarray | None
+    controller: object  # the law's new controller for the plant, or None
+    finite_next: bool  # whether the next feedforward is finite
+
+
+@dataclass(frozen=True)
+class _Iteration:
+    """One trial of the plant and the law's update after it (see :func:`run_learning`)."""
+
+    plant: Plant
+    law: LearningLaw
+    feedback: PDFeedback
+    reference: Reference
+    offset: np.ndarray
+    offset_for: Callable | None
+    eta_for: Callable | None
+    measure: Callable | None
+    patient: object
+    before_trial: Callable | None
+
+    def __call__(self, k: int, u_ff: np.ndarray) -> tuple[_Trial, np.ndarray]:
+        """Trial ``k`` with feedforward ``u_ff``: its record and the next feedforward."""
+        plant, reference, patient = self.plant, self.reference, self.patient
+        n, dt = reference.n, reference.dt
+        off = self.offset if self.offset_for is None else np.asarray(self.offset_for(k), float)
         x0 = (reference.q[0] + off, reference.qd[0].copy())
-        eta = None if eta_for is None else eta_for(k)
+        eta = None if self.eta_for is None else self.eta_for(k)
         extra = {} if patient is None else {"tau_patient": patient.torque_for(k)}
-        if before_trial is not None:
-            before_trial(k, plant)
-        result = plant.run_trial(u_ff, reference, feedback, x0=x0, eta=eta, **extra)
+        if self.before_trial is not None:
+            self.before_trial(k, plant)
+        result = plant.run_trial(u_ff, reference, self.feedback, x0=x0, eta=eta, **extra)
         data = result.data
         effort = None
         if result.torque is not None:
@@ -275,8 +313,8 @@ def run_learning(
             }
         if patient is not None:
             patient.observe(k, data, result.torque)
-        seen = data if measure is None else measure(k, data)
-        update = law.update(seen)
+        seen = data if self.measure is None else self.measure(k, data)
+        update = self.law.update(seen)
         e = data.e
         se = update.info.get("se")
         mask = data.saturated
@@ -291,49 +329,56 @@ def run_learning(
         }
         for key in ("M", "M1", "M2"):
             rows[key] = np.asarray(update.info.get(key, np.full(n, np.nan)), float)
-        row = {
-            "rows": rows,
-            "saturated": result.saturated_samples,
-            "effort": effort,
-            "data": data,
-            "torque": result.torque,
-            "controller": update.controller,
-            "finite_next": finite_next,
-        }
-        return row, update.u_ff
+        trial = _Trial(
+            rows=rows,
+            saturated=result.saturated_samples,
+            effort=effort,
+            data=data,
+            torque=result.torque,
+            controller=update.controller,
+            finite_next=finite_next,
+        )
+        return trial, update.u_ff
 
+
+def _keep_signals(run: LearningRun, k: int, trial: _Trial) -> None:
+    run.trials[k] = trial.data
+    if trial.torque is not None:
+        run.torques[k] = trial.torque
+
+
+def _learn(run, step, u_ff, bar, keep, stop_within, first_note) -> list[_Trial]:
+    """The loop over ``bar``'s iterations; the completed trials, the reason it ended in ``run``.
+
+    A signal (Ctrl-C, SIGTERM) may land anywhere in the loop, in the trial, the update or the
+    bookkeeping: an iteration's trial is appended in one step once it is complete, so the
+    records stay whole and every completed iteration is kept.
+    """
     history = []  # one entry per completed iteration, appended in one step
-    # A signal (Ctrl-C, SIGTERM) may land anywhere in the loop, in the trial, the update or the
-    # bookkeeping: an iteration's row is appended in one step once it is complete, so the
-    # records stay whole and every completed iteration is kept.
     try:
         for k in bar:
             try:
-                row, u_next = iteration(k, u_ff)
+                trial, u_next = step(k, u_ff)
             except SimulationDiverged as exc:
                 run.stop, run.stopped = StopReason.DIVERGED, f"iteration {k}: {exc}"
                 break
             if k in keep:
-                run.trials[k] = row["data"]
-                if row["torque"] is not None:
-                    run.torques[k] = row["torque"]
-            history.append(row)
+                _keep_signals(run, k, trial)
+            history.append(trial)
             trial_done()
             if first_note and k == 1:
                 bar.set_postfix_str("", refresh=False)
             u_ff = u_next
-            if row["controller"] is not None:
-                plant.use_controller(row["controller"])
-            if not row["finite_next"]:
+            if trial.controller is not None:
+                step.plant.use_controller(trial.controller)
+            if not trial.finite_next:
                 run.stop = StopReason.NON_FINITE
                 run.stopped = f"iteration {k}: the law produced a non-finite feedforward"
                 break
-            if stop_within is not None and np.all(row["rows"]["max_abs_error"] <= stop_within):
+            if stop_within is not None and np.all(trial.rows["max_abs_error"] <= stop_within):
                 run.stop = StopReason.LEARNED
                 run.stopped = f"stopped at trial {k}: every joint within {stop_within:g} rad"
-                run.trials[k] = row["data"]  # the last trial, kept as the last always is
-                if row["torque"] is not None:
-                    run.torques[k] = row["torque"]
+                _keep_signals(run, k, trial)  # the last trial, kept as the last always is
                 break
     except KeyboardInterrupt:
         run.stop = StopReason.INTERRUPTED
@@ -341,15 +386,18 @@ def run_learning(
         for kept in (run.trials, run.torques):  # a trial stored just before the signal
             for k in [k for k in kept if k > len(history)]:
                 del kept[k]
-    bar.close()
+    return history
+
+
+def _store_records(run: LearningRun, history: list[_Trial], n: int) -> None:
+    """The records of the completed trials into ``run`` (one row per trial)."""
     run.records = {
-        key: np.array([h["rows"][key] for h in history]).reshape(-1, n) for key in RECORD_KEYS
+        key: np.array([h.rows[key] for h in history]).reshape(-1, n) for key in RECORD_KEYS
     }
-    run.saturated_samples = np.array([h["saturated"] for h in history], dtype=int)
-    if history and history[0]["effort"] is not None:
-        run.peak_torque = np.array([np.abs(h["torque"]).max(axis=0) for h in history])
+    run.saturated_samples = np.array([h.saturated for h in history], dtype=int)
+    if history and history[0].effort is not None:
+        run.peak_torque = np.array([np.abs(h.torque).max(axis=0) for h in history])
         run.effort = {
-            who: np.array([h["effort"][who] for h in history]).reshape(-1, n)
+            who: np.array([h.effort[who] for h in history]).reshape(-1, n)
             for who in ("robot", "patient")
         }
-    return run

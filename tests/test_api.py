@@ -55,7 +55,7 @@ def test_a_notebook_session_through_the_top_level_api():
     scenario = exo_ilc.load_scenario()
     ref = exo_ilc.Reference.quintic([0.5, 0.3, 0.2], 1.0, 1e-3)
     fb = scenario.feedback()
-    ctx = exo_ilc.LawContext(fb, ref.dt, len(ref.t), scenario.paper_law())
+    ctx = exo_ilc.LawContext(fb, ref.dt, len(ref.t))
     law, fb = exo_ilc.make_law("pd_type", ctx)
     plant = exo_ilc.LinearizedPlant(3, scenario.disturbance())
     run = exo_ilc.run_learning(plant, law, fb, ref, 3)

@@ -105,3 +105,62 @@ def test_the_paper_laws_options_stay_allowed_with_the_paper_law(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text('[law]\ntype = "sgn_pdd2_open_loop"\nbase = "feedforward"\n')
     assert load_scenario(p).paper_law().options.base == "feedforward"
+
+
+_ALIAS = """[law]
+hole = "upper"
+sign_deadband = 1e-8
+[law.M1]
+thresholds = [0.1, 0.3]
+values = [0.02, nan, 0.08]
+"""
+_PARAMS = """[law.params]
+hole = "upper"
+sign_deadband = 1e-8
+[law.params.M1]
+thresholds = [0.1, 0.3]
+values = [0.02, nan, 0.08]
+"""
+
+
+def test_the_paper_laws_keys_and_its_params_are_the_same_law(tmp_path):
+    (tmp_path / "alias.toml").write_text(_ALIAS)
+    (tmp_path / "params.toml").write_text(_PARAMS)
+    alias = load_scenario(tmp_path / "alias.toml").paper_law()
+    params = load_scenario(tmp_path / "params.toml").paper_law()
+    assert alias.describe() == params.describe()
+    # the hole between 0.1 and 0.3 filled from the band above; M and M2 the paper's
+    assert alias.M1[0].values == (0.02, 0.08, 0.08) and alias.options.sign_deadband == 1e-8
+    assert alias.M[0].values == (0.001, 0.005, 0.09) and alias.M2[0].thresholds == (0.5, 1.0)
+
+
+def test_a_partial_schedule_table_keeps_the_papers_other_key(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text("[law.params.M]\nvalues = [0.002, 0.004, 0.08]\n")
+    law = load_scenario(p).paper_law()
+    assert law.M[0].thresholds == (0.1, 0.5) and law.M[0].values == (0.002, 0.004, 0.08)
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        (
+            '[law]\nhole = "upper"\nparams = { hole = "lower" }\n',
+            r"law.params.hole: also given as law.hole",
+        ),
+        ('[law]\nparams = { hole = "middle" }\n', r"law.params.hole: 'middle' is not one of"),
+        (
+            "[law.params.M]\nthresholds = [0.1]\n",
+            r"law.params.M: a step schedule with 1 thresholds needs 2 values, got 3",
+        ),
+        ("[law.params.M]\nvalues = [0.1, -1.0, 0.2]\n", r"law.params.M.values\[1\]: -1.0 is"),
+        ("[law]\nparams = { M = 3.0 }\n", r"law.params.M: expected a table of thresholds"),
+        ("[law]\nparams = { sign_deadband = 2.0 }\n", r"law.params.sign_deadband: 2.0 is outside"),
+    ],
+)
+def test_bad_paper_law_params_name_the_file_and_key(tmp_path, text, match):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ExoIlcInputError, match=match) as info:
+        load_scenario(p)
+    assert str(info.value).startswith(f"{p}: ") and "\n" not in str(info.value)

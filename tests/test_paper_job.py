@@ -43,7 +43,8 @@ def test_job_writes_every_output(tmp_path):
                 assert (run_dir / f"{fig}_{plant}.{ext}").stat().st_size > 1000
     with open(run_dir / "metrics.csv") as fh:
         rows = list(csv.reader(fh))
-    assert tuple(rows[0]) == METRICS_COLUMNS
+    # the paper's law records its schedule values after the error records
+    assert tuple(rows[0]) == (*METRICS_COLUMNS[:6], "M", "M1", "M2", *METRICS_COLUMNS[6:])
     assert len(rows) == 1 + 2 * 3 * 3
     assert {r[0] for r in rows[1:]} == {"linearized", "nonlinear"}
     assert [int(r[1]) for r in rows[1:4]] == [1, 1, 1] and [int(r[2]) for r in rows[1:4]] == [
@@ -53,7 +54,8 @@ def test_job_writes_every_output(tmp_path):
     ]
     run = json.loads((run_dir / "run.json").read_text())
     assert run["config"]["feedback"]["kp"] == [10.0, 25.0, 2.0]
-    assert run["config"]["law"]["M1"]["values"][2] is None  # the paper's hole, as null
+    # the law as it ran: the paper's M' with its hole filled from the band below (hole = lower)
+    assert run["law"]["M1"][0]["values"] == [0.01, 0.05, 0.05, 0.09]
     assert "pin" in run["versions"] and run["iterations_completed"]["nonlinear"] == 3
     summary = (run_dir / "summary.md").read_text()
     assert "| linearized | 1 |" in summary and "| nonlinear | 3 |" in summary

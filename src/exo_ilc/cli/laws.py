@@ -20,6 +20,8 @@ def _value(x) -> str:
 
 
 def _range(param) -> str:
+    if getattr(param, "choices", ()):
+        return "one of " + ", ".join(param.choices)
     lo, hi = getattr(param, "lo", -math.inf), getattr(param, "hi", math.inf)
     if not isinstance(lo, int | float) or not isinstance(hi, int | float):
         return ""

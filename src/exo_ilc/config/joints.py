@@ -323,9 +323,13 @@ def resolve_joints(
             elif isinstance(value, list | dict):  # a number: every segment
                 value = _as_list(value, segments, f"nonlinear.{key}", "segment", False)
             out["nonlinear"][key] = value
+        from exo_ilc.control.registry import REGISTRY
+
+        spec = REGISTRY.get(out["law"]["type"])
         params = dict(out["law"]["params"])
         for key, value in params.items():
-            if isinstance(value, dict):
+            param = spec.params.get(key) if spec is not None else None
+            if isinstance(value, dict) and (param is None or param.numeric):  # not a schedule
                 params[key] = _as_list(value, names, f"law.params.{key}", "joint", False)
         out["law"]["params"] = params
         disturbance_terms(out["disturbance"], names)

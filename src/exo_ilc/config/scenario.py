@@ -35,8 +35,7 @@ from exo_ilc.config.joints import (
 from exo_ilc.config.schema import PAPER_LAW_OPTIONS as _OPTIONS
 from exo_ilc.config.schema import PLANTS, SCHEMA
 from exo_ilc.control.base import PDFeedback
-from exo_ilc.control.schedules import StepSchedule
-from exo_ilc.control.sgn_pdd2 import SgnPDD2, SgnPDD2Options
+from exo_ilc.control.sgn_pdd2 import SgnPDD2
 from exo_ilc.disturbance import Disturbance
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.reference import Reference
@@ -145,7 +144,8 @@ def load_scenario(
     return Scenario(config, source, base_dir)
 
 
-#: The keys of ``[law]`` that only the paper's law reads.
+#: The keys of ``[law]`` that only the paper's law reads: an alias of its ``[law.params]``
+#: (its options and schedules; the same values, the same run).
 PAPER_LAW_KEYS = (*_OPTIONS, "sign_deadband", "M", "M1", "M2")
 PAPER_LAWS = ("sgn_pdd2", "sgn_pdd2_open_loop")
 
@@ -235,12 +235,6 @@ class Scenario:
                 f"{self.source}: run.duration = {run['duration']} is not a whole number of "
                 f"run.dt = {run['dt']}"
             )
-        law = self.config["law"]
-        for key in ("M", "M1", "M2"):
-            try:
-                StepSchedule.from_table(law[key]["thresholds"], law[key]["values"])
-            except ExoIlcInputError as exc:
-                raise ExoIlcInputError(f"{self.source}: law.{key}: {exc}") from None
         arm = self.config["arm"]
         if arm["table"] == "de_leva" and arm["sex"] == "":
             raise ExoIlcInputError(f"{self.source}: arm.sex: de Leva's table needs male/female")
@@ -251,11 +245,22 @@ class Scenario:
         params = self.arm_parameters()
         segments = None if params is None else tuple(seg.name for seg in params.segments)
         self.config = resolve_joints(self.config, self._joint_names, segments, self.source)
-        from exo_ilc.control.registry import check_params
-
-        check_params(law["type"], self.law_params, self.n_joints, f"{self.source}: law.params")
+        self._check_law(self.config["law"])
         if self.config["reference"]["type"] == "file" and not self.config["reference"]["file"]:
             raise ExoIlcInputError(f"{self.source}: reference.file: needed by type = 'file'")
+
+    def _check_law(self, law: dict) -> None:
+        """The law's parameters, read from ``[law.params]`` and (the paper's) ``[law]`` keys."""
+        from exo_ilc.control.registry import check_params
+
+        alias = self.law_alias
+        both = sorted(set(alias) & set(law["params"]))
+        if both:
+            raise ExoIlcInputError(
+                f"{self.source}: law.params.{both[0]}: also given as law.{both[0]} (give one)"
+            )
+        check_params(law["type"], alias, self.n_joints, f"{self.source}: law")
+        check_params(law["type"], law["params"], self.n_joints, f"{self.source}: law.params")
 
     def overridden(self, override: dict, source: str) -> Scenario:
         """A new scenario with ``override`` validated like a scenario file and applied.
@@ -402,8 +407,39 @@ class Scenario:
 
     @property
     def law_params(self) -> dict:
-        """The gains of the scenario's law (``[law.params]``)."""
-        return dict(self.config["law"]["params"])
+        """The gains of the scenario's law (:meth:`params_for` of :attr:`law_name`)."""
+        return self.params_for(self.law_name)
+
+    @property
+    def law_alias(self) -> dict:
+        """The paper's law's parameters written as ``[law]`` keys (``hole``, ``[law.M]``, ...).
+
+        An alias of its ``[law.params]``, kept so that scenario files written so run the same;
+        empty when the file sets none.
+        """
+        law = self.config["law"]
+        return {key: law[key] for key in PAPER_LAW_KEYS if key in law}
+
+    def params_for(self, name: str, params: dict | None = None) -> dict:
+        """The parameters the scenario gives law ``name`` (unchecked: the registry checks them).
+
+        Parameters
+        ----------
+        name : str
+            A registered law.
+        params : dict, optional
+            Parameters that replace the scenario's ``[law.params]`` (a session's stored ones,
+            a study's).
+
+        Returns
+        -------
+        dict
+            ``[law.params]`` when ``name`` is the scenario's law (or ``params``), on top of the
+            paper's ``[law]`` keys (:attr:`law_alias`) when ``name`` is one of the paper's laws.
+        """
+        own = dict(self.config["law"]["params"]) if name == self.law_name else {}
+        alias = self.law_alias if name in PAPER_LAWS else {}
+        return {**alias, **(own if params is None else dict(params))}
 
     @property
     def seed(self) -> int:
@@ -411,20 +447,17 @@ class Scenario:
         return int(self.config["run"]["seed"])
 
     def paper_law(self) -> SgnPDD2:
-        """The paper's law with the scenario's schedules and options (``[law]``).
+        """The paper's law with the scenario's options and schedules, built by the registry.
 
-        Whatever ``[law] type`` names: the registry builds the other laws
-        (:func:`exo_ilc.sim.setup.scenario_law`).
+        Whatever ``[law] type`` names (:func:`exo_ilc.sim.setup.scenario_law` builds the
+        scenario's own law): ``sgn_pdd2`` with :meth:`params_for` it.
         """
-        cfg = self.config["law"]
-        options = SgnPDD2Options(
-            **{name: cfg[name] for name in _OPTIONS}, sign_deadband=cfg["sign_deadband"]
-        )
-        sched = {
-            key: StepSchedule.from_table(cfg[key]["thresholds"], cfg[key]["values"])
-            for key in ("M", "M1", "M2")
-        }
-        return SgnPDD2(sched["M"], sched["M1"], sched["M2"], n=self.n_joints, options=options)
+        from exo_ilc.control.registry import LawContext, make_law
+
+        run = self.config["run"]
+        samples = round(run["duration"] / run["dt"]) + 1
+        context = LawContext(self.feedback(), run["dt"], samples)
+        return make_law("sgn_pdd2", context, self.params_for("sgn_pdd2"))[0]
 
     def disturbance(self) -> Disturbance:
         """eta(t): the paper's eq. (19) on its arm; on other arms none unless the file has one.

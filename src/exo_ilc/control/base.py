@@ -372,6 +372,9 @@ class LearningLaw(ABC):
 
     #: Short name used in tables and file names.
     name: str = "law"
+    #: Keys of :attr:`LearningUpdate.info` that a run records per iteration, one value per
+    #: joint (the paper's law: its schedule values ``M``, ``M1``, ``M2``); none by default.
+    diagnostics: tuple[str, ...] = ()
 
     def initial(self, t: np.ndarray, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         """Feedforward of the first trial (default: zero, u_0 = 0).
@@ -428,7 +431,7 @@ class LearningLaw(ABC):
 
 
 class LawWrapper(LearningLaw):
-    """A law around another: its name, joints and first feedforward are the inner law's.
+    """A law around another: its name, joints, diagnostics and first feedforward are the inner's.
 
     Parameters
     ----------
@@ -442,6 +445,7 @@ class LawWrapper(LearningLaw):
         self.inner = inner
         self.name = inner.name
         self.n = getattr(inner, "n", None)
+        self.diagnostics = tuple(getattr(inner, "diagnostics", ()))
 
     def initial(self, t, q_ref, qd_ref, qdd_ref):
         """The wrapped law's first feedforward, unchanged.

@@ -8,9 +8,10 @@ laws here, so a law added once is available everywhere, and a scenario file's ``
 takes any name of :data:`LAWS` with that law's gains in ``[law.params]``.
 
 A law is built from a :class:`LawContext`: plain data about the problem (feedback gains,
-sample time, number of samples, the paper's law as the scenario configures it) plus
-*providers*, callables the simulation layer hands in for laws that need a model of the arm
-(this package never imports Pinocchio or the simulator).
+sample time, number of samples) plus *providers*, callables the simulation layer hands in for
+laws that need a model of the arm (this package never imports Pinocchio or the simulator),
+and from its parameters (:class:`Param`: numbers, names, tables such as the paper's step
+schedules), checked here whatever file or section they were read from.
 """
 
 from __future__ import annotations
@@ -22,10 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from exo_ilc.checks import check_number
+from exo_ilc.checks import check_number, choice
 from exo_ilc.control.base import LearningLaw, PDFeedback
 from exo_ilc.control.lifted import lifted_closed_loop
-from exo_ilc.control.sgn_pdd2 import SgnPDD2
 from exo_ilc.control.wrappers import AntiWindup, Forgetting
 from exo_ilc.errors import ExoIlcInputError
 
@@ -53,8 +53,6 @@ class LawContext:
         Sample time (s).
     n_samples : int
         Samples per trial.
-    paper_law : SgnPDD2 or None
-        The paper's law with the scenario's schedules and options.
     providers : mapping of str to callable
         Models of the arm supplied by the simulation layer (for example ``"ltv_model"`` or
         ``"torque_map"``); a law that needs one that is missing says so.
@@ -63,7 +61,6 @@ class LawContext:
     feedback: PDFeedback
     dt: float
     n_samples: int
-    paper_law: SgnPDD2 | None = None
     providers: Mapping[str, Callable] = field(default_factory=dict)
 
     @property
@@ -99,14 +96,21 @@ class Param:
 
     Attributes
     ----------
-    default : float, str or None
-        Default value; the strings ``"kp"`` and ``"kv"`` stand for the feedback gains.
+    default : float, str, StepSchedule or None
+        Default value; the strings ``"kp"`` and ``"kv"`` stand for the feedback gains (of a
+        numeric parameter).
     lo, hi : float
         Allowed range (closed) of each entry.
     per_joint : bool
         Whether a list of one value per joint is accepted besides a single value.
     open_lo : bool
         Whether ``lo`` itself is excluded.
+    choices : tuple of str
+        When given, the parameter is one of these names (not a number).
+    table : callable, optional
+        When given, the parameter is a table, checked and converted by
+        ``table(value, path, default)`` (:func:`~exo_ilc.control.schedules.schedule_table`:
+        a step schedule, keys the table leaves out taken from the default).
     """
 
     default: object
@@ -114,19 +118,30 @@ class Param:
     hi: float = math.inf
     per_joint: bool = True
     open_lo: bool = False
+    choices: tuple[str, ...] = ()
+    table: Callable | None = None
+
+    @property
+    def numeric(self) -> bool:
+        """Whether the parameter is a number (or one per joint), not a name or a table."""
+        return not self.choices and self.table is None
 
     def check(self, value, where: str, n: int):
-        """Validate ``value``; returns a float or an (n,) array.
+        """Validate ``value``; returns a float or an (n,) array (a name, a table's object).
 
         Parameters
         ----------
-        value : float or list of float
+        value : float, list of float, str or mapping
             The value read from a configuration.
         where : str
             Key path named in the error.
         n : int
             Number of joints (for per-joint values).
         """
+        if self.choices:
+            return choice(*self.choices)(value, (where,))
+        if self.table is not None:
+            return self.table(value, (where,), self.default)
         values = value if isinstance(value, list | tuple) else [value]
         if isinstance(value, list | tuple) and (not self.per_joint or len(values) != n):
             want = f"a number or {n} numbers" if self.per_joint else "a number"
@@ -329,7 +344,7 @@ def make_law(
     values = check_params(name, params, context.n)
     fb = context.feedback
     for key, v in values.items():  # "kp"/"kv" defaults stand for the feedback gains
-        if isinstance(v, str):
+        if isinstance(v, str) and spec.params[key].numeric:
             values[key] = {"kp": fb.kp, "kv": fb.kv}[v]
     law, feedback = spec.build(context, values)
     if law.name != name:  # e.g. the open-loop variant of the paper's law: a renamed copy

@@ -28,8 +28,8 @@ from exo_ilc.control.lawspec import (
 )
 from exo_ilc.control.model_based import Gradient, InverseModel, NormOptimal
 from exo_ilc.control.newton import NewtonILC
-from exo_ilc.control.sgn_pdd2 import SgnPDD2
-from exo_ilc.errors import ExoIlcInputError
+from exo_ilc.control.schedules import schedule_table
+from exo_ilc.control.sgn_pdd2 import PAPER_SCHEDULES, SgnPDD2, SgnPDD2Options
 
 __all__ = [
     "LawContext",
@@ -48,20 +48,35 @@ __all__ = [
 ]
 
 
-def _paper(ctx: LawContext) -> SgnPDD2:
-    if ctx.paper_law is None:
-        raise ExoIlcInputError("law 'sgn_pdd2' needs the scenario's schedules (law.M, M1, M2)")
-    return ctx.paper_law
+def _paper(c: LawContext, p: dict) -> SgnPDD2:
+    options = SgnPDD2Options(**{key: p[key] for key in _PAPER_OPTIONS})
+    return SgnPDD2(p["M"], p["M1"], p["M2"], n=c.n, options=options)
 
 
 _GAIN = Param("kp", lo=0.0, hi=1e6)
 _POS = {"lo": 0.0, "open_lo": True}
+_PAPER_DEFAULTS = SgnPDD2Options()
+_PAPER_OPTIONS = (*SgnPDD2Options.choices(), "sign_deadband")
+#: The paper's law's parameters: its open choices (docs/paper-experiment.md), the sign's
+#: dead band, and the schedules of eq. (21) as tables ``{thresholds, values}``.
+_PAPER_PARAMS = {
+    **{
+        key: Param(getattr(_PAPER_DEFAULTS, key), per_joint=False, choices=tuple(allowed))
+        for key, allowed in SgnPDD2Options.choices().items()
+    },
+    "sign_deadband": Param(_PAPER_DEFAULTS.sign_deadband, lo=0.0, hi=1.0, per_joint=False),
+    **{
+        key: Param(schedule, per_joint=False, table=schedule_table)
+        for key, schedule in PAPER_SCHEDULES.items()
+    },
+}
 
 register(
     LawSpec(
         "sgn_pdd2",
         "the paper's sgnPDD2 law (eq. 12, 13, 21)",
-        lambda c, p: (_paper(c), c.feedback),
+        lambda c, p: (_paper(c, p), c.feedback),
+        _PAPER_PARAMS,
         cohort_default=True,
     )
 )
@@ -69,7 +84,8 @@ register(
     LawSpec(
         "sgn_pdd2_open_loop",
         "the paper's law with no current-trial feedback",
-        lambda c, p: (_paper(c), PDFeedback(np.zeros(c.n), np.zeros(c.n))),
+        lambda c, p: (_paper(c, p), PDFeedback(np.zeros(c.n), np.zeros(c.n))),
+        _PAPER_PARAMS,
     )
 )
 register(

@@ -9,15 +9,16 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from exo_ilc.checks import shown, vector, where
 from exo_ilc.control.base import to_float
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["StepSchedule", "AT_THRESHOLD", "HOLE_FILL"]
+__all__ = ["StepSchedule", "AT_THRESHOLD", "HOLE_FILL", "schedule_table"]
 
 #: Which band owns an argument exactly equal to a threshold.
 AT_THRESHOLD = ("upper", "lower")
@@ -73,6 +74,13 @@ class StepSchedule:
             raise ExoIlcInputError(
                 f"at_threshold must be one of {AT_THRESHOLD}, got {self.at_threshold!r}"
             )
+
+    def __str__(self) -> str:
+        """The bands as a listing shows them: ``0.001, from 0.1: 0.005, from 0.5: 0.09``."""
+        parts = [f"{self.values[0]:g}"]
+        for t, v in zip(self.thresholds, self.values[1:], strict=True):
+            parts.append(f"from {t:g}: {v:g}")
+        return ", ".join(parts)
 
     @property
     def has_hole(self) -> bool:
@@ -154,3 +162,57 @@ class StepSchedule:
             Further constructor arguments.
         """
         return cls(tuple(thresholds), tuple(values), **kw)
+
+
+_THRESHOLDS = vector(lo=0.0)
+_VALUES = vector(lo=0.0, allow_nan=True)
+
+
+def schedule_table(value, path: tuple, default: StepSchedule | None = None) -> StepSchedule:
+    """A step schedule written as a table, ``{thresholds = [...], values = [...]}``, checked.
+
+    The check of a law parameter that is a schedule (the paper's M, M', M'': a
+    :class:`~exo_ilc.control.lawspec.Param` with ``table``), whatever file it was read from.
+
+    Parameters
+    ----------
+    value : mapping or StepSchedule
+        The table (either key may be left out when ``default`` is given), or a schedule.
+    path : tuple of str
+        Where it sits, named in an error (``("paper.toml: law.M",)``).
+    default : StepSchedule, optional
+        What a key the table leaves out is taken from.
+
+    Returns
+    -------
+    StepSchedule
+
+    Examples
+    --------
+    >>> print(schedule_table({"thresholds": [0.1], "values": [1.0, 2.0]}, ("M",)))
+    1, from 0.1: 2
+    >>> schedule_table({"thresholds": [0.1], "values": [1.0]}, ("M",))
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: M: a step schedule with 1 thresholds needs 2 values, got 1
+    """
+    if isinstance(value, StepSchedule):
+        return value
+    keys = {"thresholds", "values"}
+    if not isinstance(value, Mapping) or not set(value) <= keys:
+        raise ExoIlcInputError(
+            f"{where(path)}: expected a table of thresholds and values, got {shown(value)}"
+        )
+    given = {"thresholds": None, "values": None}
+    if default is not None:
+        given = {"thresholds": list(default.thresholds), "values": list(default.values)}
+    given.update({k: list(v) if isinstance(v, tuple) else v for k, v in value.items()})
+    if any(v is None for v in given.values()):
+        missing = next(k for k, v in given.items() if v is None)
+        raise ExoIlcInputError(f"{where(path)}: {missing}: missing")
+    thresholds = _THRESHOLDS(given["thresholds"], (*path, "thresholds"))
+    values = _VALUES(given["values"], (*path, "values"))
+    try:
+        return StepSchedule.from_table(thresholds, values)
+    except ExoIlcInputError as exc:
+        raise ExoIlcInputError(f"{where(path)}: {exc}") from None

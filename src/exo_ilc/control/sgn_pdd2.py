@@ -16,7 +16,21 @@ from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_numb
 from exo_ilc.control.schedules import AT_THRESHOLD, HOLE_FILL, StepSchedule
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["SgnPDD2Options", "SgnPDD2", "error_sums", "sign_with_deadband"]
+__all__ = [
+    "SgnPDD2Options",
+    "SgnPDD2",
+    "PAPER_SCHEDULES",
+    "error_sums",
+    "sign_with_deadband",
+]
+
+#: The paper's schedules M, M', M'' (eq. 21, Fig. 5): the law's defaults. The paper leaves M'
+#: empty on 0.2 < |.| < 0.5 (NaN; :attr:`SgnPDD2Options.hole` fills it).
+PAPER_SCHEDULES = {
+    "M": StepSchedule((0.1, 0.5), (0.001, 0.005, 0.09)),
+    "M1": StepSchedule((0.1, 0.2, 0.5), (0.01, 0.05, float("nan"), 0.09)),
+    "M2": StepSchedule((0.5, 1.0), (0.001, 0.005, 0.01)),
+}
 
 
 def _trapezoid(x: np.ndarray, trial: TrialData) -> np.ndarray:
@@ -226,6 +240,8 @@ class SgnPDD2(LearningLaw):
     """
 
     name = "sgn_pdd2"
+    #: The schedule values of each update, recorded per iteration (Fig. 6).
+    diagnostics = ("M", "M1", "M2")
 
     def __init__(self, M, M1, M2, n: int = 3, options: SgnPDD2Options | None = None):
         self.options = options or SgnPDD2Options()

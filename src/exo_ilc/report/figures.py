@@ -81,27 +81,37 @@ def _iterations(run: LearningRun) -> np.ndarray:
     return np.arange(1, run.iterations + 1)
 
 
+#: The schedule values a law may record (the paper's law does), as Fig. 6 draws them.
+_SCHEDULE_LINES = (
+    ("M", "C0-", "M_k (rad/s²)"),
+    ("M1", "C1--", "M'_k (rad/s²)"),
+    ("M2", "C2:", "M''_k (rad/s²)"),
+)
+
+
 def fig6_gains(run: LearningRun) -> Figure:
     """Fig. 6: M_k and |se_k| per iteration, per joint (log scale).
 
     Parameters
     ----------
     run : LearningRun
-        A run of the paper's law (its records hold M and se).
+        A finished run; M_k, M'_k, M''_k are drawn where its law records them (the paper's
+        law does), |se_k| always.
     """
     rec, k = run.records, _iterations(run)
-    n = rec["M"].shape[1]
+    n = rec["abs_error_sum"].shape[1]
+    lines = [line for line in _SCHEDULE_LINES if line[0] in rec]
     fig = ReportFigure(figsize=(7.5, 2.4 * n), layout="constrained")
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     for j, ax in enumerate(axes):
         ax.semilogy(k, rec["abs_error_sum"][:, j], "k-", label="|se_k| (rad s)")
-        ax.semilogy(k, rec["M"][:, j], "C0-", drawstyle="steps-post", label="M_k (rad/s²)")
-        ax.semilogy(k, rec["M1"][:, j], "C1--", drawstyle="steps-post", label="M'_k (rad/s²)")
-        ax.semilogy(k, rec["M2"][:, j], "C2:", drawstyle="steps-post", label="M''_k (rad/s²)")
+        for key, style, label in lines:
+            ax.semilogy(k, rec[key][:, j], style, drawstyle="steps-post", label=label)
         ax.set_ylabel(_joint_label(j))
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(loc="upper right", fontsize="small", ncol=2)
-    axes[0].set_title(f"Fig. 6 - M_k and |se_k| per iteration ({run.plant} plant)")
+    what = "M_k and |se_k|" if lines else "|se_k|"
+    axes[0].set_title(f"Fig. 6 - {what} per iteration ({run.plant} plant)")
     axes[-1].set_xlabel("iteration k")
     integer_ticks(axes[-1])
     return fig

@@ -15,6 +15,7 @@ from exo_ilc.sim.learning import RECORD_KEYS, LearningRun
 
 __all__ = [
     "METRICS_COLUMNS",
+    "metrics_columns",
     "metrics_csv",
     "summary_markdown",
     "versions",
@@ -22,8 +23,28 @@ __all__ = [
     "final_band",
 ]
 
-#: Columns of metrics.csv, in order: the keys, then the per-iteration records.
+#: Columns of metrics.csv every run has, in order: the keys, then the per-iteration records
+#: (the laws' own records go after the error records: :func:`metrics_columns`).
 METRICS_COLUMNS = ("plant", "iteration", "joint", *RECORD_KEYS)
+_ERRORS = 3  # max_abs_error, rms_error, abs_error_sum: the error records come first
+
+
+def metrics_columns(runs: dict[str, LearningRun]) -> tuple[str, ...]:
+    """The columns of metrics.csv for ``runs``: :data:`METRICS_COLUMNS` and what the laws record.
+
+    A law's own records (its ``diagnostics``, the paper's law's ``M``, ``M1``, ``M2``) follow
+    the error records, in the order the runs report them.
+
+    Parameters
+    ----------
+    runs : dict of str to LearningRun
+        Runs by plant name.
+    """
+    own: list[str] = []
+    for run in runs.values():
+        own += [key for key in run.records if key not in RECORD_KEYS and key not in own]
+    cut = 3 + _ERRORS
+    return (*METRICS_COLUMNS[:cut], *own, *METRICS_COLUMNS[cut:])
 
 
 def metrics_csv(runs: dict[str, LearningRun]) -> str:
@@ -32,17 +53,18 @@ def metrics_csv(runs: dict[str, LearningRun]) -> str:
     Parameters
     ----------
     runs : dict of str to LearningRun
-        Runs by plant name.
+        Runs by plant name; a record a run has not is NaN.
     """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(METRICS_COLUMNS)
+    columns = metrics_columns(runs)
+    writer.writerow(columns)
     for plant, run in runs.items():
         rec = run.records
         for i in range(run.iterations):
             for j in range(rec["max_abs_error"].shape[1]):
                 row = [plant, i + 1, j + 1]
-                row += [repr(float(rec[key][i, j])) for key in METRICS_COLUMNS[3:]]
+                row += [repr(float(rec[key][i, j])) if key in rec else "nan" for key in columns[3:]]
                 writer.writerow(row)
     return buf.getvalue()
 

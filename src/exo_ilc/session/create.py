@@ -285,7 +285,7 @@ def plan_session(
         config_raw = Path(config).read_bytes()
         user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
     name = law or user_law or DEFAULT_LAW
-    params = scenario.law_params if name == scenario.law_name else {}
+    params = scenario.params_for(name)
     check_params(name, params, scenario.n_joints, "law.params")
     ref_path = Path(reference)
     ref = Reference.from_file(

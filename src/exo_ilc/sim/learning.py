@@ -47,9 +47,6 @@ RECORD_KEYS = (
     "max_abs_error",
     "rms_error",
     "abs_error_sum",
-    "M",
-    "M1",
-    "M2",
     "peak_abs_input",
     "peak_abs_feedforward",
     "saturated_samples",
@@ -110,11 +107,12 @@ class LearningRun:
     law : str
         Law name.
     records : dict of str to (K, n) arrays
-        One row per completed iteration, keys :data:`RECORD_KEYS`. ``abs_error_sum`` is the
+        One row per completed iteration, keys :data:`RECORD_KEYS` and the law's own
+        ``diagnostics`` (keys of its updates' info: the paper's law's ``M``, ``M1``, ``M2``,
+        the schedule values the trial's error sums select). ``abs_error_sum`` is the
         law's |se| (eq. 13 in the law's convention), or |sum e dt| for laws without one;
-        ``M``, ``M1``, ``M2`` are the schedule values the trial's error sums select
-        (NaN for laws without schedules). ``peak_abs_input`` is max |u| (feedforward +
-        feedback), ``peak_abs_feedforward`` max |u_ff| over the trial (rad/s^2);
+        ``peak_abs_input`` is max |u| (feedforward + feedback), ``peak_abs_feedforward``
+        max |u_ff| over the trial (rad/s^2);
         ``saturated_samples`` counts the samples whose torque was clipped, per joint.
     saturated_samples : (K,) int array
     trials : dict of int to TrialData
@@ -244,6 +242,7 @@ def run_learning(
     if offset.shape != (n,):
         raise ExoIlcInputError(f"initial offset must have shape ({n},), got {offset.shape}")
     run = LearningRun(plant=plant.name, law=law.name)
+    diagnostics = tuple(getattr(law, "diagnostics", ()))
     if patient is not None:
         patient.start(plant, reference)
     u_ff = law.initial(reference.t, reference.q, reference.qd, reference.qdd)
@@ -289,7 +288,7 @@ def run_learning(
             "peak_abs_feedforward": peak_ff,
             "saturated_samples": np.zeros(n) if mask is None else mask.sum(axis=0),
         }
-        for key in ("M", "M1", "M2"):
+        for key in diagnostics:  # the law's own (the paper's law: its schedule values)
             rows[key] = np.asarray(update.info.get(key, np.full(n, np.nan)), float)
         row = {
             "rows": rows,
@@ -342,9 +341,8 @@ def run_learning(
             for k in [k for k in kept if k > len(history)]:
                 del kept[k]
     bar.close()
-    run.records = {
-        key: np.array([h["rows"][key] for h in history]).reshape(-1, n) for key in RECORD_KEYS
-    }
+    keys = (*RECORD_KEYS, *diagnostics)
+    run.records = {key: np.array([h["rows"][key] for h in history]).reshape(-1, n) for key in keys}
     run.saturated_samples = np.array([h["saturated"] for h in history], dtype=int)
     if history and history[0]["effort"] is not None:
         run.peak_torque = np.array([np.abs(h["torque"]).max(axis=0) for h in history])

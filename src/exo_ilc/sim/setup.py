@@ -215,7 +215,7 @@ def law_context(
     providers: Mapping[str, Callable] | None = None,
     reference: Reference | None = None,
 ) -> LawContext:
-    """What the scenario's laws are built from: feedback, grid, the paper's law, providers.
+    """What the scenario's laws are built from: feedback, grid, providers.
 
     Parameters
     ----------
@@ -234,7 +234,6 @@ def law_context(
         feedback=scenario.feedback(),
         dt=ref.dt,
         n_samples=len(ref.t),
-        paper_law=scenario.paper_law(),
         providers=dict(providers or {}),
     )
 
@@ -260,7 +259,7 @@ def scenario_law(
         A law of the registry; default the scenario's own.
     params : mapping, optional
         Its gains; default the scenario's ``[law.params]`` when ``name`` is the scenario's
-        law, else the law's defaults.
+        law, else the law's defaults (:meth:`~exo_ilc.config.scenario.Scenario.params_for`).
     providers : mapping, optional
         Models of the arm for the laws that need one.
     anti_windup : {"project", "freeze", "off"}, optional
@@ -273,9 +272,8 @@ def scenario_law(
     law : LearningLaw
     feedback : PDFeedback
     """
-    if name is None or name == scenario.law_name:
-        name = scenario.law_name
-        params = scenario.law_params if params is None else params
+    name = scenario.law_name if name is None else name
+    params = scenario.params_for(name, params)
     context = law_context(scenario, providers, reference)
     wrappers = LawWrappers.from_config(scenario.config, anti_windup)
     return make_law(name, context, params, wrappers)

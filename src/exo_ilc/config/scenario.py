@@ -34,6 +34,7 @@ from exo_ilc.config.joints import (
 )
 from exo_ilc.config.schema import PAPER_LAW_OPTIONS as _OPTIONS
 from exo_ilc.config.schema import PLANTS, SCHEMA
+from exo_ilc.config.sections import ScenarioSections, scenario_sections
 from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.sgn_pdd2 import SgnPDD2
 from exo_ilc.disturbance import Disturbance
@@ -347,6 +348,14 @@ class Scenario:
         return len(self._joint_names)
 
     @property
+    def sections(self) -> ScenarioSections:
+        """The sections other layers read (run, plant, variations, law, patient model), typed.
+
+        Built from :attr:`config` (:func:`~exo_ilc.config.sections.scenario_sections`).
+        """
+        return scenario_sections(self.config, self.law_params)
+
+    @property
     def iterations(self) -> int:
         """K."""
         return int(self.config["run"]["iterations"])
@@ -465,6 +474,11 @@ class Scenario:
         ``[disturbance]`` keys are ``joint1 .. jointN`` or joint names.
         """
         return Disturbance(disturbance_terms(self.config["disturbance"], self.joint_names))
+
+    def urdf_path(self) -> Path | None:
+        """The arm's URDF file (``[arm] urdf``, resolved from the scenario's folder), or None."""
+        urdf = self.config["arm"]["urdf"]
+        return self.resolve(urdf) if urdf else None
 
     def arm_parameters(self):
         """The nominal arm's parameters (None when a URDF file is given).

@@ -249,7 +249,10 @@ def _spec(name: str) -> LawSpec:
 
 @dataclass(frozen=True)
 class LawWrappers:
-    """What is put around a law, from a scenario's ``[law]`` and ``[nonlinear]`` tables.
+    """What is put around a law: forgetting and anti-windup.
+
+    A scenario's are its ``[law]`` section's
+    (:meth:`~exo_ilc.config.sections.LawSection.wrappers`).
 
     Attributes
     ----------
@@ -269,29 +272,6 @@ class LawWrappers:
     forgetting_cutoff_hz: float = 20.0
     anti_windup: str = "project"
     saturate: bool = False
-
-    @classmethod
-    def from_config(cls, config: Mapping, anti_windup: str | None = None) -> LawWrappers:
-        """The wrappers a (validated, complete) scenario configuration asks for.
-
-        Parameters
-        ----------
-        config : mapping
-            With the ``[law]`` and ``[nonlinear]`` tables.
-        anti_windup : {"project", "freeze", "off"}, optional
-            Override of ``[nonlinear] anti_windup``.
-
-        Returns
-        -------
-        LawWrappers
-        """
-        law, nonlinear = config["law"], config["nonlinear"]
-        return cls(
-            forgetting_rate=float(law["forgetting_rate"]),
-            forgetting_cutoff_hz=float(law["forgetting_cutoff_hz"]),
-            anti_windup=nonlinear["anti_windup"] if anti_windup is None else anti_windup,
-            saturate=bool(nonlinear["saturate"]),
-        )
 
     def apply(self, law: LearningLaw, spec: LawSpec, context: LawContext) -> LearningLaw:
         """``law`` with the wrappers put around it.

@@ -62,7 +62,7 @@ def session_effort_limit(plan, model) -> list[float]:
     -------
     list of float
     """
-    given = plan.scenario.config["nonlinear"]["effort_limit"]
+    given = plan.scenario.sections.plant.effort_limit
     if given:
         return [float(v) for v in given]
     limits = model.effort_limit.astype(float)

@@ -26,7 +26,7 @@ import numpy as np
 from exo_ilc.checks import check_number
 from exo_ilc.config.scenario import Scenario
 from exo_ilc.control.base import LearningLaw, PDFeedback, TrialData
-from exo_ilc.control.registry import REGISTRY, LawContext, LawWrappers, make_law
+from exo_ilc.control.registry import REGISTRY, LawContext, make_law
 from exo_ilc.dynamics.identification import zero_phase_derivatives
 from exo_ilc.dynamics.rigid_body import ArmModel
 from exo_ilc.errors import ExoIlcInputError
@@ -85,14 +85,11 @@ def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> Scenari
     -------
     ScenarioArms
     """
-    cfg = scenario.config["nonlinear"]
+    plant = scenario.sections.plant
     params = scenario.arm_parameters()
-    mass, length = cfg["patient_mass_factor"], cfg["patient_length_factor"]
-    shift = cfg["patient_com_shift"]
-    same = np.all(np.asarray(mass) == 1.0) and np.all(np.asarray(length) == 1.0)
-    same = same and np.all(np.asarray(shift) == 0.0)
+    mass, length, shift = plant.mass_factor, plant.length_factor, plant.com_shift
     if params is None:
-        urdf = scenario.resolve(scenario.config["arm"]["urdf"])
+        urdf = scenario.urdf_path()
         nominal = ArmModel.load(urdf)
         if nominal.joint_names != scenario.joint_names:  # the file changed since it was read
             raise ExoIlcInputError(
@@ -104,7 +101,7 @@ def build_arms(scenario: Scenario, workdir: str | Path | None = None) -> Scenari
     else:
         folder = None if workdir is None else Path(workdir)
         nominal = ArmModel.from_parameters(params, folder and folder / "nominal")
-        if same:
+        if plant.same_arm:
             patient = nominal
         else:
             patient = ArmModel.from_parameters(
@@ -137,8 +134,8 @@ def build_plant(scenario: Scenario, name: str, arms: ScenarioArms | None = None)
     spec = plant_spec(name)
     if spec.needs_arms and arms is None:
         raise ExoIlcInputError(f"the {name} plant needs the scenario's arms")
-    safety = scenario.config["safety"]
-    bound = StateBound(safety["max_abs_q"], safety["max_abs_qd"])
+    section = scenario.sections.plant
+    bound = StateBound(section.max_abs_q, section.max_abs_qd)
     return spec.build(scenario, arms, bound, scenario.disturbance())
 
 
@@ -177,24 +174,24 @@ def learning_options(scenario: Scenario, reference: Reference, seed: int | None 
         ``[nonlinear] effort_fatigue`` > 0 with saturation).
     """
     seed = scenario.seed if seed is None else int(seed)
-    cfg = scenario.config
-    out: dict = {"initial_offset": cfg["initial_state"]["q_offset"]}
-    sigma = cfg["measurement"]["q_noise_sigma"]
+    sections = scenario.sections
+    varies, plant = sections.variation, sections.plant
+    out: dict = {"initial_offset": list(varies.q_offset)}
+    sigma = varies.q_noise_sigma
     if sigma > 0:
-        out["measure"] = _noisy_measurement(sigma, seed, cfg["measurement"]["derivative_window"])
-    offset_sigma = cfg["initial_state"]["offset_sigma"]
+        out["measure"] = _noisy_measurement(sigma, seed, varies.derivative_window)
+    offset_sigma = varies.offset_sigma
     if offset_sigma > 0:
-        fixed = np.asarray(cfg["initial_state"]["q_offset"], float)
+        fixed = np.asarray(varies.q_offset, float)
         out["offset_for"] = lambda k: (
             fixed + np.random.default_rng([seed, k, 1]).normal(0.0, offset_sigma, reference.n)
         )
-    fatigue = cfg["nonlinear"]["effort_fatigue"]
-    if fatigue > 0 and cfg["nonlinear"]["saturate"]:
+    fatigue = plant.effort_fatigue
+    if fatigue > 0 and plant.saturate:
         from exo_ilc.sim.torque_map import FatigueSchedule
 
-        out["before_trial"] = FatigueSchedule(cfg["nonlinear"]["effort_limit"], fatigue)
-    variation = cfg["disturbance_variation"]
-    spread, sine = variation["scale_spread"], variation["sine_amplitude"]
+        out["before_trial"] = FatigueSchedule(list(plant.effort_limit), fatigue)
+    spread, sine = varies.scale_spread, varies.sine_amplitude
     if spread > 0 or sine > 0:
         eta = scenario.disturbance()(reference.t)
         shape = np.sin(2 * np.pi * reference.t / reference.duration)[:, None]
@@ -204,7 +201,7 @@ def learning_options(scenario: Scenario, reference: Reference, seed: int | None 
             return (1 + spread * xi[0]) * eta + sine * xi[1] * shape
 
         out["eta_for"] = eta_for
-    patient = patient_from_config(cfg)  # [patient]: voluntary torque (none by default)
+    patient = patient_from_config(scenario.config)  # [patient]: voluntary torque (none by default)
     if patient is not None:
         out["patient"] = patient
     return out
@@ -248,7 +245,7 @@ def scenario_law(
 ) -> tuple[LearningLaw, PDFeedback]:
     """The scenario's law (``[law] type`` and ``[law.params]``) or the registered law ``name``.
 
-    Wrapped as the scenario asks (:class:`~exo_ilc.control.registry.LawWrappers`): with
+    Wrapped as the scenario asks (:meth:`~exo_ilc.config.sections.LawSection.wrappers`): with
     ``[law] forgetting_rate`` > 0 in high-pass forgetting; with ``[nonlinear] saturate`` in
     anti-windup, except the laws that keep within the limits by themselves.
 
@@ -275,7 +272,8 @@ def scenario_law(
     name = scenario.law_name if name is None else name
     params = scenario.params_for(name, params)
     context = law_context(scenario, providers, reference)
-    wrappers = LawWrappers.from_config(scenario.config, anti_windup)
+    sections = scenario.sections
+    wrappers = sections.law.wrappers(sections.plant, anti_windup)
     return make_law(name, context, params, wrappers)
 
 
@@ -346,7 +344,7 @@ class RunSetup:
             )
             return run
         n = self.scenario.iterations if iterations is None else int(iterations)
-        stop = self.scenario.config["run"]["stop_at_tolerance"]
+        stop = self.scenario.sections.run.stop_at_tolerance
         return run_learning(
             self.plant,
             self.law,
@@ -394,16 +392,17 @@ def setup_run(
     -------
     RunSetup
     """
-    plant_name = scenario.config["run"]["plants"][0] if plant is None else plant
+    sections = scenario.sections
+    plant_name = sections.run.plants[0] if plant is None else plant
     if seed is not None:  # the same rule as the scenario's run.seed
         seed = check_number(seed, "seed", 0, 2**63 - 1, integer=True)
     reference = scenario.reference()
     arms = build_arms(scenario, workdir) if arms is None else arms
     built_plant = build_plant(scenario, plant_name, arms)
     options = learning_options(scenario, reference, seed)  # per run: some hold trial state
-    learned = scenario.config["patient_model"]
+    learned = sections.patient_model
     patient_options = PatientModelOptions(
-        secant_pairs=learned["secant_pairs"], trust_region=learned["trust_region"]
+        secant_pairs=learned.secant_pairs, trust_region=learned.trust_region
     )
     providers = law_providers(
         built_plant, reference, arms, options.get("before_trial"), patient_options

@@ -79,3 +79,23 @@ def test_port_0_serves_on_a_free_port_it_prints_and_a_signal_stops_it(run_dir, s
     assert proc.returncode == 128 + sig, err
     name = signal.Signals(sig).name
     assert err.strip().splitlines()[-1] == f"exo-ilc: interrupted ({name}): the server stopped"
+
+
+def test_an_unknown_plant_is_one_line_naming_the_registered_ones(capsys, tmp_path):
+    from exo_ilc.sim.plants import PLANTS
+
+    proc = run_cli(
+        capsys, "play", tmp_path / "no_run", "--html", tmp_path / "x.html", "--plant", "nope"
+    )
+    assert_one_line(proc, "--plant: unknown plant 'nope' (one of ")
+    assert all(name in proc.stderr for name in PLANTS)
+
+
+def test_every_registered_plant_is_a_plant_choice(capsys, tmp_path):
+    from exo_ilc.sim.plants import PLANTS
+
+    for name in PLANTS:  # accepted: what fails is the run folder that is not there
+        proc = run_cli(
+            capsys, "play", tmp_path / "no_run", "--html", tmp_path / "x.html", "--plant", name
+        )
+        assert "--plant" not in proc.stderr and str(tmp_path / "no_run") in proc.stderr

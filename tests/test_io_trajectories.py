@@ -53,3 +53,25 @@ def test_unreadable_trajectories_are_one_line(tmp_path):
     (tmp_path / TRAJECTORIES).write_bytes(b"garbage")
     with pytest.raises(ExoIlcInputError, match="not a readable trajectories file"):
         read_trajectories(tmp_path)
+
+
+def test_plants_come_back_in_the_order_asked_then_by_name(tmp_path):
+    t = np.linspace(0.0, 1.0, 11)
+    q = np.zeros((1, 11, 3))
+    names = ("zeta", "linearized", "alpha", "nonlinear")
+    plants = {name: PlantTrajectories(np.array([1]), q, None) for name in names}
+    write_trajectories(tmp_path, Trajectories(t, q[0], plants, ("a", "b", "c")))
+    asked = ("nonlinear", "musculoskeletal", "linearized")
+    assert list(read_trajectories(tmp_path, asked).plants) == [
+        "nonlinear",
+        "linearized",
+        "alpha",
+        "zeta",
+    ]
+    assert list(read_trajectories(tmp_path).plants) == ["alpha", "linearized", "nonlinear", "zeta"]
+
+
+def test_playback_offers_every_registered_plant_the_nonlinear_first():
+    from exo_ilc.sim.plants import PLANTS, PLAYBACK_ORDER
+
+    assert sorted(PLAYBACK_ORDER) == sorted(PLANTS) and PLAYBACK_ORDER[0] == "nonlinear"

@@ -25,6 +25,19 @@ def _iterations(text: str | None):
     return out
 
 
+def _plant(name: str | None) -> str | None:
+    """``--plant``: a registered plant (the registry is read when the command runs)."""
+    if name is None:
+        return None
+    from exo_ilc.sim.plants import PLAYBACK_ORDER
+
+    if name not in PLAYBACK_ORDER:
+        raise ExoIlcInputError(
+            f"--plant: unknown plant {name!r} (one of {', '.join(PLAYBACK_ORDER)})"
+        )
+    return name
+
+
 def check_bind(host: str, port: int | None) -> None:
     """Make sure ``host`` (and ``port``, unless None) can be bound here, before serving.
 
@@ -77,7 +90,7 @@ def run(args) -> int:
         check_outside_session(args.html, "--html")
     if args.serve:
         check_bind(args.host, port)
-    data = playback_data(args.run_dir, args.plant, _iterations(args.iterations))
+    data = playback_data(args.run_dir, _plant(args.plant), _iterations(args.iterations))
     playback = build_playback(data, speed=args.speed, fps=args.fps)
     if args.html:
         path = playback.write_html(args.html)
@@ -124,9 +137,10 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--plant",
-        choices=("nonlinear", "linearized", "musculoskeletal"),
+        metavar="NAME",
         default=None,
-        help="which plant's trials of a run (default: the first of these it has)",
+        help="which registered plant's trials of a run (default: the first it has in the "
+        "plants' playback order, the nonlinear plant first)",
     )
     p.add_argument(
         "--speed",

@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import os
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,6 @@ from exo_ilc.io.atomic import atomic_write_bytes
 
 __all__ = [
     "TRAJECTORIES",
-    "TRAJECTORY_PLANTS",
     "PlantTrajectories",
     "Trajectories",
     "write_trajectories",
@@ -28,14 +28,6 @@ __all__ = [
 
 #: File (in a run folder) with the joint trajectories of the kept iterations.
 TRAJECTORIES = "trajectories.npz"
-#: The plants playback offers first, in this order (any other plant a file holds comes after).
-TRAJECTORY_PLANTS = ("nonlinear", "linearized", "musculoskeletal")
-
-
-def _plant_order(name: str) -> tuple:
-    """The order playback offers a file's plants in: these first (the default is the first)."""
-    known = name in TRAJECTORY_PLANTS
-    return (not known, TRAJECTORY_PLANTS.index(name) if known else 0, name)
 
 
 @dataclass(frozen=True)
@@ -137,18 +129,21 @@ def write_trajectories(run_dir: str | os.PathLike, data: Trajectories) -> Path:
     return atomic_write_bytes(run_dir / TRAJECTORIES, buf.getvalue())
 
 
-def read_trajectories(run_dir: str | os.PathLike) -> Trajectories:
+def read_trajectories(run_dir: str | os.PathLike, order: Sequence[str] = ()) -> Trajectories:
     """Read ``run_dir/trajectories.npz`` written by :func:`write_trajectories`.
 
     Parameters
     ----------
     run_dir : path-like
         A run folder (``exo-ilc paper --out``).
+    order : sequence of str
+        Plant names: the file's plants named here come first, in this order, any other after
+        them by name (playback passes :data:`exo_ilc.sim.plants.PLAYBACK_ORDER`).
 
     Returns
     -------
     Trajectories
-        URDF paths resolved (relative ones from ``run_dir``).
+        URDF paths resolved (relative ones from ``run_dir``), plants in ``order``.
 
     Raises
     ------
@@ -167,7 +162,9 @@ def read_trajectories(run_dir: str | os.PathLike) -> Trajectories:
     plants = {}
     # every plant the file holds, whatever its name (the plants are registered in exo_ilc.sim)
     named = [k.removesuffix("_iterations") for k in arrays if k.endswith("_iterations")]
-    for plant in sorted(named, key=_plant_order):
+    order = tuple(order)
+    ranked = sorted(named, key=lambda p: (p not in order, order.index(p) if p in order else 0, p))
+    for plant in ranked:
         if f"{plant}_q" not in arrays:
             continue
         urdf = arrays.get(f"{plant}_urdf")

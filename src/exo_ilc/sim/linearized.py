@@ -125,5 +125,6 @@ register_plant(
         playback_arm="nominal",
         patient_torque=False,
         description="the PD-closed loop linearized by exact computed torque (eq. 18)",
+        playback_rank=1,
     )
 )

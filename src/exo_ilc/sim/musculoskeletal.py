@@ -455,5 +455,6 @@ register_plant(
         playback_arm="nominal",
         patient_torque=True,
         description="MyoSuite's arm (MuJoCo muscles) coupled to the exoskeleton (myo extra)",
+        playback_rank=2,
     )
 )

@@ -395,5 +395,6 @@ register_plant(
         playback_arm="patient",
         patient_torque=True,
         description="the patient's arm (URDF) under computed torque + PD (eq. 9)",
+        playback_rank=0,  # the patient's arm: what playback shows first
     )
 )

@@ -284,6 +284,9 @@ class PlantSpec:
         ``exo-ilc play``).
     description : str
         One line for listings.
+    playback_rank : int
+        Where playback offers it among a run's plants (lowest first: the first a run has is
+        what ``exo-ilc play`` shows without ``--plant``).
     """
 
     name: str
@@ -294,6 +297,7 @@ class PlantSpec:
     patient_torque: bool
     trajectories: bool = True
     description: str = ""
+    playback_rank: int = 100
 
 
 #: Every registered plant by name, in the order the modules registered them (the modules

@@ -16,10 +16,12 @@ import exo_ilc.sim.nonlinear  # noqa: F401 - each registers its plant
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.sim.plant import REGISTERED, PlantSpec
 
-__all__ = ["PLANTS", "plant_spec"]
+__all__ = ["PLANTS", "PLAYBACK_ORDER", "plant_spec"]
 
 #: Every plant by name (read-only; in the order the modules were first imported).
 PLANTS = MappingProxyType(REGISTERED)
+#: The plants in the order playback offers a run's (:attr:`PlantSpec.playback_rank`).
+PLAYBACK_ORDER = tuple(sorted(PLANTS, key=lambda name: (PLANTS[name].playback_rank, name)))
 
 
 def plant_spec(name: str) -> PlantSpec:

@@ -204,14 +204,16 @@ class PlaybackData:
         Parameters
         ----------
         run_dir : path-like
-        plant : {"nonlinear", "linearized", "musculoskeletal"}, optional
-            Default: the first the run has, in that order.
+        plant : str, optional
+            A registered plant; default the first the run has in
+            :data:`~exo_ilc.sim.plants.PLAYBACK_ORDER` (nonlinear first).
         iterations : iterable of int, optional
             Default: every kept iteration.
         """
         from exo_ilc.io import read_trajectories
+        from exo_ilc.sim.plants import PLAYBACK_ORDER
 
-        stored = read_trajectories(run_dir)
+        stored = read_trajectories(run_dir, PLAYBACK_ORDER)
         path = Path(run_dir) / TRAJECTORIES
         plants = list(stored.plants)
         plant = plant or plants[0]

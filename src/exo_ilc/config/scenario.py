@@ -254,13 +254,13 @@ class Scenario:
         """The law's parameters, read from ``[law.params]`` and (the paper's) ``[law]`` keys."""
         from exo_ilc.control.registry import check_params
 
-        alias = self.law_alias
-        both = sorted(set(alias) & set(law["params"]))
+        alias = self.law_alias  # the paper's law's, whatever law.type (the option study's)
+        both = sorted(set(alias) & set(law["params"])) if law["type"] in PAPER_LAWS else []
         if both:
             raise ExoIlcInputError(
                 f"{self.source}: law.params.{both[0]}: also given as law.{both[0]} (give one)"
             )
-        check_params(law["type"], alias, self.n_joints, f"{self.source}: law")
+        check_params(PAPER_LAWS[0], alias, self.n_joints, f"{self.source}: law")
         check_params(law["type"], law["params"], self.n_joints, f"{self.source}: law.params")
 
     def overridden(self, override: dict, source: str) -> Scenario:

@@ -7,8 +7,9 @@ import re
 import numpy as np
 import pytest
 
+from exo_ilc.checks import to_float
 from exo_ilc.control.assist import AssistForgetting, AssistOptions
-from exo_ilc.control.base import PDFeedback, TrialData, as_gain, as_number, to_float
+from exo_ilc.control.base import PDFeedback, TrialData, as_gain, as_number
 from exo_ilc.control.constrained import ConstrainedNormOptimal
 from exo_ilc.control.laws import PDD2, PDType, PType, QFiltered
 from exo_ilc.control.lifted import lifted_closed_loop
@@ -102,7 +103,7 @@ def test_as_number_and_as_gain():
     np.testing.assert_array_equal(as_gain("gp", 2, 3), [2.0, 2.0, 2.0])
     np.testing.assert_array_equal(as_gain("gp", np.array([1, 2, 3]), 3), [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(as_gain("gp", [4.0], 3), [4.0, 4.0, 4.0])
-    assert np.isnan(to_float("value", float("nan")))
+    assert np.isnan(to_float(float("nan"), "value"))
     refused = [
         (lambda: as_number("q", float("nan")), "q: nan is not finite"),
         (lambda: as_number("q", -np.inf), "q: -inf is not finite"),

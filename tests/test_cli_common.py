@@ -81,10 +81,13 @@ def test_seed_is_checked_alike_by_every_command(capsys, tmp_path):
         (["cohort", "--patients", "2", "--workers", "0"], "argument --workers: 0 is outside"),
         # with a missing --config: the unbounded command would stop there instead of running
         (["cohort", "--patients", "1000000000", "--config", "no.toml"], "--patients: 1000000000"),
-        (["cohort", "--patients", "2", "--laws", "pd_type,pd_type"], "'pd_type' is given twice"),
-        (["compare", "--laws", "pd_type,norm_optimal,pd_type"], "'pd_type' is given twice"),
-        (["compare", "--scenarios", "nominal,nominal"], "'nominal' is given twice"),
-        (["compare", "--laws", "pd_type,"], "--laws: unknown ''"),
+        (
+            ["cohort", "--patients", "2", "--laws", "pd_type,pd_type"],
+            "--laws: law 'pd_type' is named twice",
+        ),
+        (["compare", "--laws", "pd_type,norm_optimal,pd_type"], "--laws: law 'pd_type' is named"),
+        (["compare", "--scenarios", "nominal,nominal"], "--scenarios: scenario 'nominal' is named"),
+        (["compare", "--laws", "pd_type,"], "--laws: unknown law ''"),
         (["study", "--workers", "-3"], "argument --workers: -3 is outside"),
     ],
 )

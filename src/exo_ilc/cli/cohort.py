@@ -88,7 +88,7 @@ def run(args) -> int:
     from exo_ilc.sim.patients import Population
     from exo_ilc.studies.cohort import DEFAULT_LAWS, run_cohort
 
-    laws = common.names(args.laws, LAWS, "--laws", default=DEFAULT_LAWS)
+    laws = common.names(args.laws, LAWS, "--laws", default=DEFAULT_LAWS, what="law")
     scenario = load_run_scenario(args.config)
     scenario.overridden({"run": {"iterations": args.iterations}}, "--iterations")  # range
     scenario = with_tol(scenario, args.tol)

@@ -223,8 +223,12 @@ def scheduler_address(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def names(text: str | None, allowed, option: str, default=None) -> tuple[str, ...]:
+def names(
+    text: str | None, allowed, option: str, default=None, what: str = "name"
+) -> tuple[str, ...]:
     """The comma-separated names of ``text``, each in ``allowed`` and each once.
+
+    :func:`exo_ilc.checks.check_names` with the option named first.
 
     Parameters
     ----------
@@ -236,23 +240,28 @@ def names(text: str | None, allowed, option: str, default=None) -> tuple[str, ..
         The option, named in errors (e.g. ``"--laws"``).
     default : sequence of str, optional
         Names when ``text`` is None (default: all of ``allowed``).
+    what : str
+        What a name is, in errors (``"law"``).
 
     Raises
     ------
     ExoIlcInputError
         An unknown or repeated name, or none.
+
+    Examples
+    --------
+    >>> names("a,a", ("a", "b"), "--laws", what="law")
+    Traceback (most recent call last):
+    ...
+    exo_ilc.errors.ExoIlcInputError: --laws: law 'a' is named twice
     """
     if text is None:
         return tuple(allowed if default is None else default)
-    given = [x.strip() for x in text.split(",")]
-    if not any(given):
-        raise ExoIlcInputError(f"{option}: no name given")
-    for i, name in enumerate(given):
-        if name not in allowed:
-            raise ExoIlcInputError(f"{option}: unknown {name!r}; choose from {', '.join(allowed)}")
-        if name in given[:i]:
-            raise ExoIlcInputError(f"{option}: {name!r} is given twice")
-    return tuple(given)
+    given = [x.strip() for x in text.split(",")] if text.strip() else []
+    try:
+        return checks.check_names(given, allowed, what)
+    except ExoIlcInputError as exc:
+        raise ExoIlcInputError(f"{option}: {exc}") from None
 
 
 def add_runner_options(p, workers_default_help: str = "all cores") -> None:

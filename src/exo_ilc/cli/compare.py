@@ -67,8 +67,10 @@ def run(args) -> int:
     from exo_ilc.report.figures import fig_compare, save_figure
     from exo_ilc.studies.compare import compare, compare_csv, compare_iterations_csv
 
-    laws = common.names(args.laws, LAWS, "--laws")
-    scenarios = common.names(args.scenarios, SCENARIOS, "--scenarios", DEFAULT_SCENARIOS)
+    laws = common.names(args.laws, LAWS, "--laws", what="law")
+    scenarios = common.names(
+        args.scenarios, SCENARIOS, "--scenarios", DEFAULT_SCENARIOS, "scenario"
+    )
     scenario = load_run_scenario(
         args.config, args.iterations, args.engine, common.arm_override(args)
     )

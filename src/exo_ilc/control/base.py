@@ -33,37 +33,10 @@ __all__ = [
     "LearningUpdate",
     "LearningLaw",
     "LawWrapper",
-    "to_float",
     "as_number",
     "as_integer",
     "as_gain",
 ]
-
-
-def to_float(name: str, value) -> float:
-    """One number as a Python float, or a one-line error naming the parameter.
-
-    Accepts ints, floats and NumPy scalars (not bools or strings); NaN and infinities pass
-    (see :func:`as_number` for the finite, ranged check).
-
-    Parameters
-    ----------
-    name : str
-        The parameter (and where it comes from) as the error message names it.
-    value : object
-        The value given.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ExoIlcInputError
-        When ``value`` is not a real number or too large for a float (e.g. an integer of
-        400 digits).
-    """
-    return checks.to_float(value, name)
 
 
 def as_number(

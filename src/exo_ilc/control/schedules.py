@@ -14,8 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exo_ilc.checks import shown, vector, where
-from exo_ilc.control.base import to_float
+from exo_ilc.checks import shown, to_float, vector, where
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = ["StepSchedule", "AT_THRESHOLD", "HOLE_FILL", "schedule_table"]
@@ -53,8 +52,8 @@ class StepSchedule:
     at_threshold: str = "upper"
 
     def __post_init__(self):
-        th = tuple(to_float(f"threshold {i + 1}", x) for i, x in enumerate(self.thresholds))
-        vals = tuple(to_float(f"schedule value {i + 1}", v) for i, v in enumerate(self.values))
+        th = tuple(to_float(x, f"threshold {i + 1}") for i, x in enumerate(self.thresholds))
+        vals = tuple(to_float(v, f"schedule value {i + 1}") for i, v in enumerate(self.values))
         object.__setattr__(self, "thresholds", th)
         object.__setattr__(self, "values", vals)
         if len(vals) != len(th) + 1:

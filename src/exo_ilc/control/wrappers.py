@@ -23,6 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from exo_ilc.checks import to_float
 from exo_ilc.control.base import (
     LawWrapper,
     LearningLaw,
@@ -30,7 +31,6 @@ from exo_ilc.control.base import (
     TrialData,
     as_gain,
     as_number,
-    to_float,
 )
 from exo_ilc.control.torque_limits import (
     TorqueMap,
@@ -206,7 +206,7 @@ class Forgetting(LawWrapper):
         if mode == "high_pass":
             self.cutoff_hz = as_number("forgetting cutoff_hz", cutoff_hz, 0.0, open_lo=True)
         else:
-            self.cutoff_hz = to_float("forgetting cutoff_hz", cutoff_hz)
+            self.cutoff_hz = to_float(cutoff_hz, "forgetting cutoff_hz")
         super().__init__(inner)
         self.mode, self.order = mode, int(as_number("forgetting order", order, 1, 20))
         self._ba: dict[float, tuple] = {}

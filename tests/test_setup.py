@@ -186,3 +186,18 @@ def test_a_musculoskeletal_scenario_runs_through_the_one_assembly(tmp_path):
     assert isinstance(setup.plant, MusculoskeletalPlant) and "patient_model" in setup.providers
     err = setup.run(3).records["max_abs_error"].max(axis=1)
     assert err[-1] < 0.7 * err[0]
+
+
+def test_a_wrapped_paper_law_still_records_its_schedule_values(tmp_path):
+    scenario = _scenario(tmp_path, "[law]\nforgetting_rate = 0.05\nhole = 'upper'\n")
+    setup = setup_run(scenario, "linearized")
+    assert isinstance(setup.law, Forgetting)
+    run = setup.run(3)
+    # the schedule values are M(|se|), M'(|s ed|) of the paper's tables (hole filled above)
+    M = scenario.paper_law()
+    for k in range(3):
+        for j in range(3):
+            assert run.records["M"][k, j] == M.M[j](run.records["abs_error_sum"][k, j])
+    assert set(run.records["M1"].ravel()) <= {0.01, 0.05, 0.09}
+    other = setup_run(scenario, "linearized", law="pd_type").run(1)
+    assert "M" not in other.records

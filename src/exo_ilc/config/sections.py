@@ -200,7 +200,16 @@ class PatientModelSection:
 
 @dataclass(frozen=True)
 class ScenarioSections:
-    """The sections of one scenario (see the module's list)."""
+    """The sections of one scenario (see the module's list).
+
+    Attributes
+    ----------
+    run : RunSection
+    plant : PlantSection
+    variation : VariationSection
+    law : LawSection
+    patient_model : PatientModelSection
+    """
 
     run: RunSection
     plant: PlantSection

@@ -33,37 +33,10 @@ __all__ = [
     "LearningUpdate",
     "LearningLaw",
     "LawWrapper",
-    "to_float",
     "as_number",
     "as_integer",
     "as_gain",
 ]
-
-
-def to_float(name: str, value) -> float:
-    """One number as a Python float, or a one-line error naming the parameter.
-
-    Accepts ints, floats and NumPy scalars (not bools or strings); NaN and infinities pass
-    (see :func:`as_number` for the finite, ranged check).
-
-    Parameters
-    ----------
-    name : str
-        The parameter (and where it comes from) as the error message names it.
-    value : object
-        The value given.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ExoIlcInputError
-        When ``value`` is not a real number or too large for a float (e.g. an integer of
-        400 digits).
-    """
-    return checks.to_float(value, name)
 
 
 def as_number(
@@ -372,6 +345,9 @@ class LearningLaw(ABC):
 
     #: Short name used in tables and file names.
     name: str = "law"
+    #: Keys of :attr:`LearningUpdate.info` that a run records per iteration, one value per
+    #: joint (the paper's law: its schedule values ``M``, ``M1``, ``M2``); none by default.
+    diagnostics: tuple[str, ...] = ()
 
     def initial(self, t: np.ndarray, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         """Feedforward of the first trial (default: zero, u_0 = 0).
@@ -428,7 +404,7 @@ class LearningLaw(ABC):
 
 
 class LawWrapper(LearningLaw):
-    """A law around another: its name, joints and first feedforward are the inner law's.
+    """A law around another: its name, joints, diagnostics and first feedforward are the inner's.
 
     Parameters
     ----------
@@ -442,6 +418,7 @@ class LawWrapper(LearningLaw):
         self.inner = inner
         self.name = inner.name
         self.n = getattr(inner, "n", None)
+        self.diagnostics = tuple(getattr(inner, "diagnostics", ()))
 
     def initial(self, t, q_ref, qd_ref, qdd_ref):
         """The wrapped law's first feedforward, unchanged.

@@ -62,7 +62,7 @@ def session_effort_limit(plan, model) -> list[float]:
     -------
     list of float
     """
-    given = plan.scenario.config["nonlinear"]["effort_limit"]
+    given = plan.scenario.sections.plant.effort_limit
     if given:
         return [float(v) for v in given]
     limits = model.effort_limit.astype(float)
@@ -285,7 +285,7 @@ def plan_session(
         config_raw = Path(config).read_bytes()
         user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
     name = law or user_law or DEFAULT_LAW
-    params = scenario.law_params if name == scenario.law_name else {}
+    params = scenario.params_for(name)
     check_params(name, params, scenario.n_joints, "law.params")
     ref_path = Path(reference)
     ref = Reference.from_file(

@@ -47,9 +47,6 @@ RECORD_KEYS = (
     "max_abs_error",
     "rms_error",
     "abs_error_sum",
-    "M",
-    "M1",
-    "M2",
     "peak_abs_input",
     "peak_abs_feedforward",
     "saturated_samples",
@@ -110,11 +107,12 @@ class LearningRun:
     law : str
         Law name.
     records : dict of str to (K, n) arrays
-        One row per completed iteration, keys :data:`RECORD_KEYS`. ``abs_error_sum`` is the
+        One row per completed iteration, keys :data:`RECORD_KEYS` and the law's own
+        ``diagnostics`` (keys of its updates' info: the paper's law's ``M``, ``M1``, ``M2``,
+        the schedule values the trial's error sums select). ``abs_error_sum`` is the
         law's |se| (eq. 13 in the law's convention), or |sum e dt| for laws without one;
-        ``M``, ``M1``, ``M2`` are the schedule values the trial's error sums select
-        (NaN for laws without schedules). ``peak_abs_input`` is max |u| (feedforward +
-        feedback), ``peak_abs_feedforward`` max |u_ff| over the trial (rad/s^2);
+        ``peak_abs_input`` is max |u| (feedforward + feedback), ``peak_abs_feedforward``
+        max |u_ff| over the trial (rad/s^2);
         ``saturated_samples`` counts the samples whose torque was clipped, per joint.
     saturated_samples : (K,) int array
     trials : dict of int to TrialData
@@ -244,6 +242,7 @@ def run_learning(
     if offset.shape != (n,):
         raise ExoIlcInputError(f"initial offset must have shape ({n},), got {offset.shape}")
     run = LearningRun(plant=plant.name, law=law.name)
+    diagnostics = tuple(getattr(law, "diagnostics", ()))
     if patient is not None:
         patient.start(plant, reference)
     u_ff = law.initial(reference.t, reference.q, reference.qd, reference.qdd)
@@ -260,7 +259,7 @@ def run_learning(
     )
     history = _learn(run, step, u_ff, bar, keep, stop_within, bool(first_note))
     bar.close()
-    _store_records(run, history, n)
+    _store_records(run, history, n, diagnostics)
     return run
 
 
@@ -327,7 +326,8 @@ class _Iteration:
             "peak_abs_feedforward": peak_ff,
             "saturated_samples": np.zeros(n) if mask is None else mask.sum(axis=0),
         }
-        for key in ("M", "M1", "M2"):
+        # the law's own diagnostics (the paper's law: its schedule values)
+        for key in tuple(getattr(self.law, "diagnostics", ())):
             rows[key] = np.asarray(update.info.get(key, np.full(n, np.nan)), float)
         trial = _Trial(
             rows=rows,
@@ -389,11 +389,10 @@ def _learn(run, step, u_ff, bar, keep, stop_within, first_note) -> list[_Trial]:
     return history
 
 
-def _store_records(run: LearningRun, history: list[_Trial], n: int) -> None:
+def _store_records(run: LearningRun, history: list[_Trial], n: int, diagnostics=()) -> None:
     """The records of the completed trials into ``run`` (one row per trial)."""
-    run.records = {
-        key: np.array([h.rows[key] for h in history]).reshape(-1, n) for key in RECORD_KEYS
-    }
+    keys = (*RECORD_KEYS, *diagnostics)
+    run.records = {key: np.array([h.rows[key] for h in history]).reshape(-1, n) for key in keys}
     run.saturated_samples = np.array([h.saturated for h in history], dtype=int)
     if history and history[0].effort is not None:
         run.peak_torque = np.array([np.abs(h.torque).max(axis=0) for h in history])

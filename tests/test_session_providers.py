@@ -13,13 +13,13 @@ from tests.support.sessions import make_session, synthetic_trial
 
 def _counting(monkeypatch) -> list:
     loads = []
-    real = Session._load_trial
+    real = Session.trial_table
 
     def load(self, record):
         loads.append(record["trial"])
         return real(self, record)
 
-    monkeypatch.setattr(Session, "_load_trial", load)
+    monkeypatch.setattr(Session, "trial_table", load)
     return loads
 
 

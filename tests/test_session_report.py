@@ -30,7 +30,7 @@ def test_page_data_holds_what_the_page_draws(session):
     one, two = data["trials"]
     assert one["verdict"] == "accepted" and one["reason"] is None
     assert two["verdict"] == "excluded" and two["reason"] == "the patient <coughed> & moved"
-    trial = session._load_trial(session.records()[0])
+    trial = session.trial_table(session.records()[0])
     q_last = np.rad2deg(trial.data[-1, 1:4])
     assert [q[-1] for q in one["q_deg"]] == pytest.approx(q_last, rel=1e-5)
     # the plant logs the robot's torque and no patient acts: the robot does all the work

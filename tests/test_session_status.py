@@ -145,7 +145,7 @@ def test_the_law_learns_only_from_accepted_trials_not_excluded(outliers):
         session = outliers[name]
         trials = session.trials()  # what session_trials and the patient model's warm start get
         assert len(trials) == 5, name
-        pushed = session._load_trial(session.records()[left_out - 1])
+        pushed = session.trial_table(session.records()[left_out - 1])
         assert not any(
             np.array_equal(t.t, pushed.data[:, 0]) and np.array_equal(t.tau, pushed.data[:, -3:])
             for t in trials

@@ -10,6 +10,9 @@
 * :mod:`exo_ilc.session.providers` -- the models a session offers its law;
 * :mod:`exo_ilc.session.session` -- :class:`~exo_ilc.session.session.Session`: create, add
   trials, status, the next feedforward;
+* :mod:`exo_ilc.session.recorded` -- what a session has recorded, read and checked (records,
+  stored trials and feedforwards, movement measures: the API other modules read);
+* :mod:`exo_ilc.session.adding` -- a recorded trial in: checked, judged, learned from, recorded;
 * :mod:`exo_ilc.session.watch` -- process trial files as the exoskeleton drops them;
 * the command line is :mod:`exo_ilc.cli.session` (``exo-ilc session new | add | status | watch``).
 

@@ -2,8 +2,8 @@
 
 The viewer (:mod:`exo_ilc.viz.scene`) plays :class:`~exo_ilc.viz.scene.PlaybackData`, of a
 run folder or of a session; it knows no session. This module makes the session's, from
-:func:`recorded_trial` (the one reader of a stored trial with the feedforward it ran, which
-the therapist's page uses too).
+:meth:`Session.recorded_trial <exo_ilc.session.recorded.Recorded.recorded_trial>` (the one
+reader of a stored trial with the feedforward it ran, which the therapist's page uses too).
 """
 
 from __future__ import annotations
@@ -13,27 +13,7 @@ from pathlib import Path
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.session.session import Session
 
-__all__ = ["recorded_trial", "is_session", "session_playback", "playback_data"]
-
-
-def recorded_trial(session: Session, record: dict, records: list[dict] | None = None):
-    """The stored trial of ``record`` on the reference grid, with the feedforward it ran.
-
-    Parameters
-    ----------
-    session : Session
-    record : dict
-        One of ``session.records()`` (the trial is checked by its sha256 as it is read).
-    records : list of dict, optional
-        Every record of the session (read again when not given).
-
-    Returns
-    -------
-    TrialData
-    """
-    records = session.store.records() if records is None else records
-    ran = session._read_feedforward(record["ran_feedforward"], records)
-    return session._trial_data(session._load_trial(record), ran)
+__all__ = ["is_session", "session_playback", "playback_data"]
 
 
 def is_session(path) -> bool:
@@ -73,7 +53,7 @@ def session_playback(root, trials=None):
         raise ExoIlcInputError(
             f"{session.root}: no trial(s) {missing} (the session has 1..{len(have)})"
         )
-    q = {k: recorded_trial(session, records[k - 1], records).q for k in wanted}
+    q = {k: session.recorded_trial(records[k - 1], records).q for k in wanted}
     ref = session.reference
     urdf = session.store.path(session.meta["arm"]["urdf"])
     return PlaybackData(ref.t, ref.q, q, urdf, "recorded")

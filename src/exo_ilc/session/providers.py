@@ -92,21 +92,14 @@ class SessionPatientModel:
         SessionPatientModel
         """
         records = session.store.records()
-        excluded = {x["trial"] for x in session.store.exclusions()}
-        learnable = [r for r in records if r["accepted"] and r["trial"] not in excluded]
+        learnable = session.learnable(records)
         shas = [r["sha256"] for r in learnable]
         probe = make()
         key = _window_key(probe)
         chosen = _window_state(session, key, shas)
         if chosen is None:
             chosen = list(range(len(shas)))
-        trials = [
-            session._trial_data(
-                session._load_trial(learnable[i]),
-                session._read_feedforward(learnable[i]["ran_feedforward"], records),
-            )
-            for i in chosen
-        ]
+        trials = [session.recorded_trial(learnable[i], records) for i in chosen]
         out = cls(make, trials)
         held = [next((i for i, tr in zip(chosen, trials, strict=True) if m.tau is tr.tau), None)
                 for m in out.identifier._trials]  # fmt: skip

@@ -31,7 +31,7 @@ import numpy as np
 
 from exo_ilc.control.assist import DEFAULT_BAND
 from exo_ilc.session.ingest import computed_torque
-from exo_ilc.session.playback import recorded_trial, session_playback
+from exo_ilc.session.playback import session_playback
 
 __all__ = [
     "MAX_POINTS",
@@ -77,7 +77,7 @@ def trial_signals(session, record: dict) -> dict:
         ``q_deg`` (n joints lists), ``tau`` (N m), ``robot_share`` (float or None),
         ``tau_source``.
     """
-    data = recorded_trial(session, record)
+    data = session.recorded_trial(record)
     idx = _thin(data.t.size)
     robot = computed_torque(session.model, data.q, data.qd, data.u)
     share = None

@@ -24,17 +24,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from exo_ilc.control.base import PDFeedback, TrialData
+from exo_ilc.control.base import PDFeedback
 from exo_ilc.control.wrappers import TorqueGuard
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import read_text_table, read_trial_csv, table_text
 from exo_ilc.reference import Reference
-from exo_ilc.session import DEFAULT_LAW, safety
+from exo_ilc.session import DEFAULT_LAW
+from exo_ilc.session.adding import Intake
 from exo_ilc.session.create import plan_session, session_scenario, write_session
 from exo_ilc.session.formats import (
     FEEDFORWARD_COLUMNS,
@@ -42,21 +41,11 @@ from exo_ilc.session.formats import (
     Feedforward,
     read_feedforward,
     read_session_reference,
-    sha256_hex,
     utc_now,
 )
-from exo_ilc.session.ingest import (
-    SessionLimits,
-    check_positions,
-    check_trial_values,
-    computed_torque,
-    growth_verdict,
-    on_grid,
-    torque_violation,
-    trial_data,
-    trial_summary,
-)
+from exo_ilc.session.ingest import SessionLimits, computed_torque, torque_violation
 from exo_ilc.session.providers import default_providers
+from exo_ilc.session.recorded import Recorded
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore
 from exo_ilc.sim.setup import scenario_law
@@ -77,21 +66,17 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class _Incoming:
-    """A trial file read and checked, not yet in the session."""
-
-    path: Path
-    raw: bytes
-    sha: str
-    table: object
-
-
-class Session:
+class Session(Recorded, Intake):
     """One patient's session in a folder: recorded trials in, the next feedforward out.
 
     Create one with :meth:`create`, open one with :meth:`open`. Every method takes the
     folder's lock and re-reads the records (the only state; others may add in between).
+
+    What the session has recorded is read through the methods of
+    :class:`~exo_ilc.session.recorded.Recorded` (:meth:`records`, :meth:`recorded_trial`,
+    :meth:`trial_table`, :meth:`feedforward`, :meth:`movement`, :meth:`trials`,
+    :meth:`status`); trials come in through those of :class:`~exo_ilc.session.adding.Intake`
+    (:meth:`add`, :meth:`add_many`, :meth:`check_trial`).
 
     Parameters
     ----------
@@ -297,9 +282,7 @@ class Session:
 
     def _memory(self) -> list[dict]:
         """What the law's updates of the learned-from trials reported (``law_info``), in order."""
-        excluded = {x["trial"] for x in self.store.exclusions()}
-        kept = [r for r in self.store.records() if r["accepted"] and r["trial"] not in excluded]
-        return [r.get("law_info") or {} for r in kept]
+        return [r.get("law_info") or {} for r in self.learnable()]
 
     @property
     def law(self):
@@ -354,38 +337,6 @@ class Session:
         """
         return torque_violation(tau, self.effort_limit)
 
-    def _state(self):
-        records = self.store.records()
-        self.store.recover(self.meta, records)
-        return records
-
-    def _read_feedforward(self, name: str, records: list[dict]) -> Feedforward:
-        sha = self.store.known_hashes(self.meta, records).get(name)
-        return read_feedforward(
-            self.store.path(name), self.store.read_checked(name, sha), self.joints
-        )
-
-    def records(self) -> list[dict]:
-        """Every trial record (under the lock, after recovery)."""
-        with self.store.lock(self.wait):
-            return self._state()
-
-    def trials(self) -> list[TrialData]:
-        """The trials the law learns from as it sees them: accepted, not excluded, oldest first.
-
-        Each is checked by its sha256. A rejected trial (growth, a refused update) and a
-        trial the therapist excluded are left out.
-        """
-        records = self.store.records()
-        excluded = {x["trial"] for x in self.store.exclusions()}
-        return [
-            self._trial_data(
-                self._load_trial(r), self._read_feedforward(r["ran_feedforward"], records)
-            )
-            for r in records
-            if r["accepted"] and r["trial"] not in excluded
-        ]
-
     def exclude(self, trial: int, reason: str) -> dict:
         """Exclude a trial from the learning: the therapist's decision, recorded append-only.
 
@@ -410,185 +361,3 @@ class Session:
             out = self.store.exclude(self.meta, self._state(), trial, reason, utc_now())
         self._law = None
         return out
-
-    def _load_trial(self, record):
-        name = f"trials/{record['sha256']}.csv"
-        raw = self.store.read_checked(name, record["sha256"])
-        path = self.store.path(name)
-        return read_trial_csv(path, text=table_text(path, raw), joints=self.joints)
-
-    def next_feedforward(self) -> Feedforward:
-        """The feedforward the next trial must run (``DIR/next_feedforward.csv``)."""
-        with self.store.lock(self.wait):
-            records = self._state()
-            return self._read_feedforward(
-                self.store.current_feedforward(self.meta, records), records
-            )
-
-    def status(self) -> SessionStatus:
-        """The session's trials, one row each, and what runs next.
-
-        Returns
-        -------
-        SessionStatus
-            (A read-only, archived folder is read under a shared lock or none, unchanged.)
-        """
-        writable = self.store.writable()
-        with self.store.lock(self.wait, shared=not writable):
-            records = self._state() if writable else self.store.records()
-        return SessionStatus.from_records(
-            self.root, self.law_name, self.meta, records, self._tolerance(), self.store.exclusions()
-        )
-
-    def _trial_data(self, table, ran: Feedforward, how: list | None = None) -> TrialData:
-        """A trial table on the reference grid as TrialData (u_ff = what it ran)."""
-        return trial_data(
-            table, self.reference, ran.u_ff, self.feedback, self.model, self.limits, how
-        )
-
-    def add(self, trial_path) -> AddResult:
-        """Ingest a recorded trial and write the next feedforward (the same file twice: no-op).
-
-        Parameters
-        ----------
-        trial_path : path-like
-            Trial CSV: ``t,q1,q2,q3`` and optionally ``qd*, qdd*, tau*, u*``.
-
-        Returns
-        -------
-        AddResult
-            (A bad file: one-line :class:`ExoIlcInputError`, the session unchanged.)
-        """
-        return self.add_many([trial_path])[0]
-
-    def check_trial(self, trial_path) -> None:
-        """Validate a trial file as :meth:`add` would (one-line :class:`ExoIlcInputError`).
-
-        Parameters
-        ----------
-        trial_path : path-like
-            Trial CSV.
-        """
-        self._incoming(Path(trial_path))
-
-    def _incoming(self, path: Path) -> _Incoming:
-        if self.store.holds(path):
-            raise ExoIlcInputError(
-                f"{path}: a file of the session folder itself, not a recorded trial"
-            )
-        text = read_text_table(path, self.limits.max_file_bytes)
-        raw = text.encode()
-        table = read_trial_csv(path, text=text, joints=self.joints)
-        ref = self.reference
-        check_positions(table, self.model, self.limits, ref)
-        check_trial_values(table, self.limits, self.effort_limit)
-        on_grid(table, ref, self.limits)
-        return _Incoming(path, raw, sha256_hex(raw), table)
-
-    def add_many(self, trial_paths) -> list[AddResult]:
-        """Add several trial files: all are validated first, then added in order.
-
-        Parameters
-        ----------
-        trial_paths : sequence of path-like
-            Trial CSVs, in the order they were recorded.
-
-        Returns
-        -------
-        list of AddResult
-            One per file, in order.
-
-        Raises
-        ------
-        ExoIlcInputError
-            A file is refused: nothing was added, not even the files before it (the message
-            names the file and says so).
-        """
-        paths = [Path(p) for p in trial_paths]
-        incoming = []
-        for path in paths:
-            try:
-                incoming.append(self._incoming(path))
-            except ExoIlcInputError as exc:
-                if len(paths) == 1:
-                    raise
-                raise ExoIlcInputError(
-                    f"{exc}; nothing was added (the {len(paths)} files are checked before any "
-                    "is added)"
-                ) from None
-        results = []
-        with self.store.lock(self.wait):
-            records = self._state()
-            for item in incoming:
-                result = self._add_locked(item, records)
-                if not result.duplicate:
-                    records.append(result.record)
-                results.append(result)
-        return results
-
-    def _add_locked(self, item: _Incoming, records: list[dict]) -> AddResult:
-        """Add one checked trial (the lock held, ``records`` current)."""
-        path, table = item.path, item.table
-        seen = [r for r in records if r["sha256"] == item.sha]  # kept out, then the same again:
-        repeat = bool(seen) and seen[-1] is records[-1] and safety.kept_out(seen[-1])
-        if seen and not repeat:
-            r = seen[0]
-            return AddResult(r["trial"], r["accepted"], r["reason"], True, r, path.name)
-        exclusions = self.store.exclusions()
-        if self._law_seen != (len(records), len(exclusions)):
-            self._law = None  # another process changed the session: rebuild from the records
-        excluded = {x["trial"] for x in exclusions}
-        kept = [r for r in records if r["trial"] not in excluded]
-        ran_name = self.store.current_feedforward(self.meta, records, exclusions)
-        ran = self._read_feedforward(ran_name, records)
-        how = []
-        data = self._trial_data(table, ran, how)
-        k = len(records) + 1
-        max_e = np.abs(data.e).max(axis=0)
-        reason, departure = safety.judge(self.store, ran_name, records, data, repeat)
-        self._expected_now = safety.stored_prediction(self.store, ran_name, records)
-        reason = reason or growth_verdict(kept, float(max_e.max()), self.limits)
-        new_ff = expected = None
-        law_info: dict = {}
-        if reason is None:
-            new_ff, expected, reason, law_info = safety.update_bytes(self, data)
-            if new_ff is None:
-                self._law = None  # it saw a trial it must not keep
-        if new_ff is not None:
-            next_name, note = self.store.feedforward_name(k), law_info.pop("note", None)
-            next_source = f"the {self.law_name} update of trial {k}" + (f" ({note})" * bool(note))
-        elif safety.kept_out({"reason": reason}):  # the next trial runs the same proposal again
-            next_name, next_source = ran_name, f"trial {k} kept out: the same feedforward"
-        else:
-            this = {"trial": k, "max_abs_error": max_e.tolist(), "ran_feedforward": ran_name}
-            b = min([*kept, this], key=lambda r: max(r["max_abs_error"]))
-            next_name = b["ran_feedforward"]
-            next_source = f"fallback: the feedforward best trial {b['trial']} ran"
-        pred = None if expected is None else safety.prediction_bytes(self.reference.t, expected)
-        hashes = self.store.known_hashes(self.meta, records)
-        record = {
-            "trial": k,
-            "file": path.name,
-            "sha256": item.sha,
-            "bytes": len(item.raw),
-            "added": utc_now(),
-            **trial_summary(table, data, how),
-            "ran_feedforward": ran_name,
-            "accepted": reason is None,
-            "reason": reason,
-            "next_feedforward": next_name,
-            "next_sha256": sha256_hex(new_ff) if new_ff is not None else hashes.get(next_name),
-            "next_source": next_source,
-            "departure": None if math.isnan(departure) else departure,
-            "next_prediction_sha256": None if pred is None else sha256_hex(pred),
-            "law_info": law_info if new_ff is not None else None,
-        }
-        # Writes: content first (named by nothing yet), then the record (commit point),
-        # then what is derived from the records.
-        files = {} if new_ff is None else {next_name: new_ff}
-        if pred is not None:
-            files[safety.prediction_name(next_name)] = pred
-        self.store.commit_trial(item.sha, item.raw, files, k, record)
-        self.store.recover(self.meta, [*records, record])
-        self._law_seen = (k, len(exclusions))
-        return AddResult(k, reason is None, reason, False, record, path.name)

@@ -103,3 +103,40 @@ def test_a_ros_package_layout_makes_a_session_with_its_meshes(tmp_path):
     s = Session.open(tmp_path / "S")
     s.add(synthetic_trial(s, tmp_path / "t1.csv"))
     assert len(s.records()) == 1
+
+
+@pytest.mark.parametrize("where", ["package_folder", "ros_package_path"])
+def test_package_meshes_are_copied_into_the_session(tmp_path, monkeypatch, where):
+    """``package://my_arm/meshes/...`` meshes go into the session: it plays them without the
+    package (moved away, no ROS paths)."""
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    ws = tmp_path / "ws"
+    pkg = ws / "my_arm"
+    shutil.copytree(ARM_URDF.parent / "meshes", pkg / "meshes")
+    text = ARM_URDF.read_text().replace('filename="meshes/', 'filename="package://my_arm/meshes/')
+    assert "package://my_arm/meshes/upper_arm.obj" in text
+    urdf = (pkg / "urdf" if where == "package_folder" else tmp_path / "robot") / "arm.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(text)
+    if where == "ros_package_path":
+        monkeypatch.setenv("ROS_PACKAGE_PATH", str(ws))
+    ref = tmp_path / "ref.csv"
+    write_reference(ref, 0.5)
+    argv = ["session", "new", str(tmp_path / "S"), "--reference", str(ref)]
+    assert main([*argv, "--urdf", str(urdf)]) == 0
+    shutil.rmtree(ws)  # the package is gone: the session has its own copies
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    copy = tmp_path / "S" / "arm"
+    assert sorted(p.name for p in (copy / "my_arm" / "meshes").iterdir()) == [
+        "forearm_hand.obj",
+        "upper_arm.obj",
+    ]
+    assert (copy / "my_arm/meshes/upper_arm.obj").read_bytes() == (
+        ARM_URDF.parent / "meshes/upper_arm.obj"
+    ).read_bytes()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no mesh left out
+        models = build_models(copy / "arm.urdf")
+    assert models.missing_meshes == ()
+    assert "package://" not in (copy / "arm.urdf").read_text()

@@ -113,11 +113,35 @@ def session_scenario(config=None, urdf=None):
     return load_scenario(config, {"urdf": str(urdf)}, unset=SESSION_UNSET)
 
 
+def _outside_mesh(name: str, urdf: Path) -> tuple[Path | None, Path | None]:
+    """Where a ``package://``, ``file://`` or absolute mesh goes in the copy, and its file.
+
+    ``package://P/rest`` goes to ``P/rest``, any other to ``meshes/<its name>``; (None, None)
+    when :func:`exo_ilc.meshes.resolve_mesh` does not find it.
+    """
+    from exo_ilc.meshes import resolve_mesh
+
+    found = resolve_mesh(name, urdf)
+    if found is None:
+        return None, None
+    if name.startswith("package://"):
+        rel = Path(os.path.normpath(name[len("package://") :]))
+        if not rel.parts or rel.parts[0] == ".." or rel.is_absolute():
+            rel = Path("meshes") / found.name
+    else:
+        rel = Path("meshes") / found.name
+    return rel, found
+
+
 def copy_urdf(src: Path, folder: Path) -> Path:
-    """Copy a URDF and the relative mesh files it names into ``folder`` (atomic writes).
+    """Copy a URDF and the mesh files it names into ``folder`` (atomic writes).
 
     A mesh named above the URDF's folder (``../meshes/link.obj``, a ROS package's layout) is
-    copied without the leading ``..`` (``meshes/link.obj``) and the copy names it so.
+    copied without the leading ``..`` (``meshes/link.obj``) and the copy names it so. A
+    ``package://P/rest`` mesh (found as :func:`exo_ilc.meshes.resolve_mesh` finds it: the
+    URDF's folders, ``ROS_PACKAGE_PATH``, ...) is copied to ``P/rest`` and a ``file://`` or
+    absolute one to ``meshes/<its name>``, and the copy names them there, so the session
+    plays its meshes without the package. One that is not found is left as named.
 
     Parameters
     ----------
@@ -142,10 +166,17 @@ def copy_urdf(src: Path, folder: Path) -> Path:
     moved = False
     for mesh in root.iter("mesh"):
         name = mesh.get("filename", "")
-        if not name or "://" in name or os.path.isabs(name):
+        if not name:
             continue
-        rel = Path(os.path.normpath(name))
-        mesh_src = src.parent / rel
+        if "://" in name or os.path.isabs(name):
+            rel, mesh_src = _outside_mesh(name, src)
+            if rel is None:
+                continue  # not found: left as named (a MissingMeshWarning when loaded)
+            mesh.set("filename", rel.as_posix())
+            moved = True
+        else:
+            rel = Path(os.path.normpath(name))
+            mesh_src = src.parent / rel
         if rel.parts and rel.parts[0] == "..":
             # A ROS package's layout (urdf/arm.urdf naming ../meshes/link.obj): the mesh is
             # copied beside the URDF's copy, under the path without the leading "..".

@@ -15,9 +15,11 @@ import pytest
 from exo_ilc.cli import main
 from exo_ilc.io import csv_bytes
 from exo_ilc.reference import Reference
+from exo_ilc.report.movement import trial_measures
 from exo_ilc.session.session import Session
 from exo_ilc.sim.setup import build_arms, build_plant
 from tests.support.robots import ROBOTS, erd_robots
+from tests.support.sessions import stored_positions
 
 ARMS = {
     "ur5": (ROBOTS["ur5"], [0.3, -0.4, 0.5, -0.2, 0.3, 0.1], [0.0] * 6),
@@ -62,7 +64,8 @@ def test_status_table_has_one_error_column_per_joint(ndof, capsys):
     root, n = ndof
     assert main(["session", "status", str(root), "--figure", str(root.parent / "st.svg")]) == 0
     out = capsys.readouterr().out
-    rows = [ln for ln in out.splitlines() if ln.startswith("| ")]
+    errors = out.split("\n\n")[1]  # the error table (the movement table follows)
+    rows = [ln for ln in errors.splitlines() if ln.startswith("| ")]
     header = rows[0].split(" | ")
     assert [h for h in header if h.startswith("max abs e")][-1] == f"max abs e{n} (rad)"
     assert sum(h.startswith("max abs e") for h in header) == n
@@ -82,6 +85,21 @@ def test_status_json_lists_every_joint(ndof, capsys):
     assert [len(t["max_abs_error"]) for t in doc["trials"]] == [n, n]
     assert [len(t["peak_torque"]) for t in doc["trials"]] == [n, n]
     assert all(t["accepted"] for t in doc["trials"])
+    for row, record in zip(doc["trials"], Session.open(root).records(), strict=True):
+        got, want = row["movement"], trial_measures(*stored_positions(root, record, n))
+        assert len(got["range_of_motion"]) == len(got["peak_joint_speed"]) == n
+        for key in want:
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), key
+
+
+@pytest.mark.slow
+def test_status_table_has_one_range_of_motion_column_per_joint(ndof, capsys):
+    root, n = ndof
+    assert main(["session", "status", str(root)]) == 0
+    movement = capsys.readouterr().out.split("\n\n")[3]
+    rows = [ln for ln in movement.splitlines() if ln.startswith("| ")]
+    assert sum(h.startswith("ROM q") for h in rows[0].split(" | ")) == n, movement
+    assert {ln.count("|") for ln in rows} == {n + 5} and len(rows) == 3, movement
 
 
 @pytest.mark.slow

@@ -35,7 +35,8 @@ def session(base, tmp_path):
 
 def test_a_pipe_or_newline_in_a_file_name_keeps_the_table_intact(session):
     table = session.status().table()
-    rows = [ln for ln in table.splitlines() if ln.startswith("| ")]
+    errors = table.split("\n\n")[1]  # the error table (the movement table follows)
+    rows = [ln for ln in errors.splitlines() if ln.startswith("| ")]
     assert len(rows) == 3, table  # the header and two trials, each on one line
     cells = [re.split(r"(?<!\\)\|", row) for row in rows]
     assert {len(c) for c in cells} == {10}, table

@@ -86,6 +86,14 @@ def synthetic_trial(session: Session, path: Path, scale=1e-2, seed=0, extra=()) 
     return path
 
 
+def stored_positions(root: Path, record: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` and ``q1..qn`` of a stored trial file, read with numpy (not the session's reader)."""
+    path = Path(root) / "trials" / f"{record['sha256']}.csv"
+    header = path.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return data[:, header.index("t")], data[:, [header.index(f"q{j + 1}") for j in range(n)]]
+
+
 def tree_digest(folder: Path) -> dict:
     """relative path -> sha256 of every file under ``folder`` (hidden ones included)."""
     out = {}

@@ -14,7 +14,9 @@
   patient = measured - robot, share = int sum_j |robot_j| / (int sum_j |robot_j| + int sum_j
   |patient_j|);
 * each trial's verdict (accepted, rejected with the reason, excluded with the therapist's
-  reason) and the next feedforward (``u_ff``, ``tau_ff``).
+  reason) and the next feedforward (``u_ff``, ``tau_ff``);
+* each trial's movement measures (range of motion per joint, peak speed, SPARC, LDLJ:
+  ``docs/movement-measures.md``), as its record holds them.
 
 The page itself (``page/session.html`` and ``page/session.js``, plain SVG drawn by a small
 script: no library, no network) is served live by :mod:`exo_ilc.session.serve` and written
@@ -32,6 +34,7 @@ import numpy as np
 from exo_ilc.control.assist import DEFAULT_BAND
 from exo_ilc.session.ingest import computed_torque
 from exo_ilc.session.playback import session_playback
+from exo_ilc.session.recorded import movement_measures
 
 __all__ = [
     "MAX_POINTS",
@@ -75,7 +78,8 @@ def trial_signals(session, record: dict) -> dict:
     -------
     dict
         ``q_deg`` (n joints lists), ``tau`` (N m), ``robot_share`` (float or None),
-        ``tau_source``.
+        ``tau_source``, ``movement`` (the record's movement measures; for a record older
+        than them, computed from the trial: :func:`~exo_ilc.session.recorded.movement_measures`).
     """
     data = session.recorded_trial(record)
     idx = _thin(data.t.size)
@@ -93,6 +97,7 @@ def trial_signals(session, record: dict) -> dict:
         "tau": _round(tau[idx].T),
         "robot_share": share,
         "tau_source": "measured" if measured else "commanded (computed)",
+        "movement": record["movement"] if "movement" in record else movement_measures(data),
     }
 
 

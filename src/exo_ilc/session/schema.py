@@ -146,6 +146,28 @@ def meta_joints(meta: dict) -> int:
     return len(meta["arm"].get("joints") or (None,) * 3)
 
 
+_MOVEMENT_KEYS = {
+    "range_of_motion": "errors",
+    "peak_joint_speed": "errors",
+    "peak_speed": "number",
+}
+_SMOOTHNESS = ("sparc", "ldlj", "ldlj_amplitude")  # a number, or null: no movement
+
+
+def _check_movement(path, movement, n: int) -> None:
+    """A record's ``movement`` (optional: records written before it have none)."""
+    if movement is None:
+        return
+    _check_keys(path, movement, _MOVEMENT_KEYS, "record (key 'movement')", n)
+    for key in _SMOOTHNESS:
+        value = movement.get(key)
+        if value is not None and not _KINDS["number"][0](value):
+            raise ExoIlcInputError(
+                f"{path}: damaged record: key 'movement.{key}' must be a finite number or "
+                f"null, got {value!r:.80}"
+            )
+
+
 def check_record(path, record, k: int, n: int | None = 3) -> dict:
     """Check one trial record key by key (types, names inside the session).
 
@@ -176,6 +198,7 @@ def check_record(path, record, k: int, n: int | None = 3) -> dict:
         raise ExoIlcInputError(
             f"{path}: damaged record: key 'trial' is {record['trial']}, the file name says {k}"
         )
+    _check_movement(path, record.get("movement"), len(record["max_abs_error"]))
     nxt = record.get("next_sha256")
     if nxt is not None and not _KINDS["hex"][0](nxt):
         raise ExoIlcInputError(f"{path}: damaged record: key 'next_sha256' must be a sha256")

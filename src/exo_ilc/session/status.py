@@ -142,6 +142,11 @@ class TrialRow:
     departure : float or None
         How far (rad) its error departed from the error predicted for it (None: no
         prediction).
+    movement : dict or None
+        The trial's clinical movement measures (``docs/movement-measures.md``): per joint
+        ``range_of_motion`` (rad) and ``peak_joint_speed`` (rad/s), ``peak_speed`` (rad/s),
+        ``sparc``, ``ldlj``, ``ldlj_amplitude``; None for a record written before records
+        held them.
     """
 
     trial: int
@@ -157,6 +162,7 @@ class TrialRow:
     excluded: str | None = None
     ran_feedforward: str | None = None
     departure: float | None = None
+    movement: dict | None = None
 
 
 _ROW_KEYS = (
@@ -172,6 +178,7 @@ _ROW_KEYS = (
     "next_source",
     "ran_feedforward",
     "departure",
+    "movement",
 )
 
 
@@ -268,7 +275,8 @@ class SessionStatus:
         """The ``status --json`` document.
 
         Its keys are ``trials`` (each with ``trial``, ``accepted``, ``max_abs_error`` ...,
-        per-joint lists in the order of ``joints``), ``next_feedforward``, ``best_trial`` and
+        per-joint lists in the order of ``joints``, and ``movement``: the trial's movement
+        measures, null for a record older than them), ``next_feedforward``, ``best_trial`` and
         ``joints`` (the session's joint names; empty for a session that names none: the
         paper's three).
         """
@@ -308,8 +316,39 @@ class SessionStatus:
             lines.append(f"| {r.trial} | {_cell(r.file)} | {e} | {rms:.3g} | {tau} | {result} |")
         if not self.trials:
             lines.append("| - | (no trials yet) |" + " |" * (n + 3))
+        else:
+            lines += ["", *self.movement_table()]
         lines += ["", f"next trial runs {self.next_feedforward}: {self.next_source}"]
         return "\n".join(lines)
+
+    def movement_table(self) -> list[str]:
+        """The movement measures per trial, as Markdown lines (``-``: not recorded).
+
+        Range of motion per joint (degrees), peak joint-space speed (rad/s), SPARC and LDLJ
+        (speed form); ``docs/movement-measures.md`` defines them.
+        """
+        n = self.n_joints
+        rom = [f"ROM q{j + 1}" for j in range(n)]
+        rom[-1] += " (deg)"
+        lines = [
+            "movement: range of motion, peak speed, smoothness (SPARC, LDLJ: closer to 0 is "
+            "smoother)",
+            "",
+            f"| trial | {' | '.join(rom)} | peak speed (rad/s) | SPARC | LDLJ |",
+            "|" + "---|" * (n + 4),
+        ]
+
+        def num(x, fmt=".3g") -> str:
+            return "-" if x is None else format(x, fmt)
+
+        for r in self.trials:
+            m = r.movement or {}
+            roms = m.get("range_of_motion") or [None] * n
+            cells = [num(None if x is None else float(np.rad2deg(x))) for x in roms]
+            cells += [num(m.get("peak_speed")), num(m.get("sparc"), ".3f")]
+            cells.append(num(m.get("ldlj"), ".3f"))
+            lines.append(f"| {r.trial} | {' | '.join(cells)} |")
+        return lines
 
     def figure(self):
         """Figure of max |e| per joint per trial (log scale); rejected trials as crosses."""

@@ -156,6 +156,34 @@
     });
   }
 
+  // the movement measures of each trial: range of motion per joint, peak speed, smoothness
+  function movementTable(data) {
+    var row = document.querySelector("#movement thead tr");
+    row.innerHTML = "";
+    var names = ["trial"];
+    data.joints.forEach(function (q) { names.push("range " + q + " (deg)"); });
+    names.push("peak speed (deg/s)", "SPARC", "LDLJ");
+    names.forEach(function (n) {
+      var th = document.createElement("th");
+      th.textContent = n;
+      row.appendChild(th);
+    });
+    var body = document.querySelector("#movement tbody");
+    body.innerHTML = "";
+    data.trials.forEach(function (tr) {
+      var m = tr.movement || {}, line = document.createElement("tr");
+      var rom = m.range_of_motion || data.joints.map(function () { return null; });
+      var cells = [tr.trial].concat(rom.map(function (v) { return fmt(deg(v)); }))
+        .concat([fmt(deg(m.peak_speed)), fmt(m.sparc), fmt(m.ldlj)]);
+      cells.forEach(function (c) {
+        var td = document.createElement("td");
+        td.textContent = c;
+        line.appendChild(td);
+      });
+      body.appendChild(line);
+    });
+  }
+
   function draw(data) {
     var trials = data.trials, nj = data.joints.length, last = trials[trials.length - 1];
     document.getElementById("title").textContent = "Session " + data.name + " - law " + data.law;
@@ -198,6 +226,7 @@
       row.appendChild(td);
       body.appendChild(row);
     });
+    movementTable(data);
     // angles, one chart per joint
     var t = data.t, k, j;
     var angles = clear("angles");

@@ -55,7 +55,7 @@ class Incoming:
 
 
 def trial_record(item: Incoming, k: int, data, how: list, verdict: dict) -> dict:
-    """The record of trial ``k`` (``records/<k>.json``; keys in ``docs/session.md``).
+    """The record of trial ``k`` (``records/<k>.json``, checked on read by ``schema.check_record``).
 
     Parameters
     ----------

@@ -65,7 +65,7 @@ class Recorded:
         -------
         list of dict
             ``records/<k>.json`` in order, checked key by key
-            (:func:`~exo_ilc.session.schema.check_record`; keys in ``docs/session.md``).
+            (:func:`~exo_ilc.session.schema.check_record`).
         """
         with self.store.lock(self.wait):
             return self._state()

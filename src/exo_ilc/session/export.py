@@ -40,26 +40,19 @@ def export_sto(root, folder) -> list[Path]:
     list of Path
         The files written: the reference, the trials in order, the feedforwards in order.
     """
-    from exo_ilc.io import read_trial_csv, table_text
-    from exo_ilc.session.formats import read_feedforward
     from exo_ilc.session.session import Session
 
     session = Session.open(root)
     folder = Path(folder)
     if session.store.holds(folder):
         raise ExoIlcInputError(f"--sto: {folder} is inside the session folder")
-    store, joints = session.store, list(session.joints)
+    joints = list(session.joints)
     ref = session.reference
     tables = [("reference", ref.t, joints, np.degrees(ref.q), True)]  # everything read first
     records = session.records()
-    hashes = store.known_hashes(session.meta, records)
     names = [session.meta["initial_feedforward"]]
     for record in records:
-        name, sha = f"trials/{record['sha256']}.csv", record["sha256"]
-        path = store.path(name)
-        table = read_trial_csv(
-            path, text=table_text(path, store.read_checked(name, sha)), joints=joints
-        )
+        table = session.trial_table(record)
         q = np.column_stack([table.column(f"q{j + 1}") for j in range(len(joints))])
         tables.append(
             (f"trial_{record['trial']:03d}", table.column("t"), joints, np.degrees(q), True)
@@ -69,7 +62,7 @@ def export_sto(root, folder) -> list[Path]:
     labels = [f"{j}_u_ff" for j in joints] + [f"{j}_moment" for j in joints]
     for name in names:
         m = _FF.match(name)
-        ff = read_feedforward(store.path(name), store.read_checked(name, hashes.get(name)), joints)
+        ff = session.feedforward(name, records)
         data = np.column_stack([ff.u_ff, ff.tau_ff])
         tables.append((f"feedforward_{int(m.group(1)) if m else 0:03d}", ff.t, labels, data, False))
     folder.mkdir(parents=True, exist_ok=True)

@@ -192,3 +192,33 @@ def test_the_prediction_of_the_next_trial_is_the_linear_model_of_the_patient():
     assert spread == pytest.approx(0.75 * change)
     # a linear patient (M varying as a sine, fitted on 5 knots): the prediction holds to 10 %
     assert np.abs(actual - expected).max() < 0.1 * change
+
+
+def test_a_fitted_mass_that_destabilises_the_sampled_loop_is_drawn_to_the_prior_only_there():
+    from exo_ilc.control.increment import Increment, increment_closed_loop, stable_closed_loop
+
+    N, n, dt = 400, 2, 0.002
+    eye = np.broadcast_to(np.eye(n), (N, n, n))
+    A0 = 0.05 * eye  # the controller's (and the prior's) mass
+    kp, kv = 2500.0, 100.0
+    T_q, T_v = -kp * A0, -kv * A0
+    prior = (A0.copy(), np.zeros((N, n, n)), np.zeros((N, n, n)))
+    M = A0.copy()
+    M[150:200] = 0.05 * A0[150:200]  # 5 % of the mass where the data said little
+    fitted = Increment(M, np.zeros((N, n, n)), np.zeros((N, n, n)), 3, 0.1)
+    # the sampled PD on a twentieth of the mass: Kv dt A/M = 4 > 2, unstable every sample there
+    raw = increment_closed_loop(fitted, A0, T_q, T_v, dt)
+    assert np.abs(np.linalg.eigvals(raw.A[160])).max() > 1.5
+    lifted, kept, weight = stable_closed_loop(fitted, prior, A0, T_q, T_v, dt, growth=0.005)
+    radius = np.abs(np.linalg.eigvals(lifted.A)).max(axis=1)
+    assert radius.max() <= 1.005
+    assert 0.0 <= weight < 1.0
+    # away from the unstable stretch (and its window) the estimate is kept as fitted
+    np.testing.assert_array_equal(kept.M[:140], M[:140])
+    np.testing.assert_array_equal(kept.M[210:], M[210:])
+    assert np.all(kept.M[160, 0, 0] > M[160, 0, 0])
+    # a response to a constant input stays bounded (it grew without bound before)
+    u = np.ones((N, n))
+    assert np.abs(lifted.P(u)).max() < 1.0
+    with np.errstate(all="ignore"):
+        assert not np.abs(raw.P(u)).max() < 1.0

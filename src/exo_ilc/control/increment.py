@@ -34,7 +34,14 @@ import numpy as np
 from exo_ilc.control.ltv import LTVLifted
 from exo_ilc.errors import ExoIlcInputError
 
-__all__ = ["IncrementEstimator", "Increment", "increment_closed_loop", "hat_basis", "expm_batched"]
+__all__ = [
+    "IncrementEstimator",
+    "Increment",
+    "increment_closed_loop",
+    "stable_closed_loop",
+    "hat_basis",
+    "expm_batched",
+]
 
 
 def expm_batched(Z: np.ndarray) -> np.ndarray:
@@ -346,3 +353,66 @@ def increment_closed_loop(
     B_cl = Gamma @ A
     Cout = np.hstack([np.eye(n), np.zeros((n, n))])
     return LTVLifted(A_cl, B_cl, Cout)
+
+
+def stable_closed_loop(
+    increment: Increment,
+    prior: tuple[np.ndarray, np.ndarray, np.ndarray],
+    A: np.ndarray,
+    T_q: np.ndarray,
+    T_v: np.ndarray,
+    dt: float,
+    prior_mass: np.ndarray | None = None,
+    growth: float = 0.005,
+    window: int = 11,
+) -> tuple[LTVLifted, Increment, float]:
+    """(I2) with the estimate drawn towards the prior where its sampled loop is unstable.
+
+    Where the data say little (a hold between two movements, the start of a trial) the fitted
+    ``M, C, K`` can be anything, and a sample whose closed-loop transition ``A_cl,k`` of (I2)
+    has an eigenvalue beyond ``1 + growth`` in modulus makes the lifted model grow by that
+    factor every sample (measured on a 4 s reach-and-return of the musculoskeletal arm: a
+    response of 1e240 rad to a constant input, frozen in continuous time stable -- the
+    instability is the sampled PD's). At those samples, and ``window`` samples around them,
+    the estimate is blended with the prior, the blend halving the estimate's weight until
+    every sample's transition is within (after eight halvings: the prior alone, whose loop
+    is the nominal PD's). Elsewhere the estimate is kept as fitted.
+
+    Parameters
+    ----------
+    increment : Increment
+        The fitted ``M, C, K``.
+    prior : tuple of three (N, n, n) arrays
+        ``(M0, C0, K0)``, the nominal arm's increment.
+    A, T_q, T_v, dt, prior_mass :
+        As for :func:`increment_closed_loop`.
+    growth : float
+        Largest per-sample growth of the sampled closed loop kept (0.005: 0.5 %).
+    window : int
+        Samples (odd) over which a sample's blend extends to its neighbours.
+
+    Returns
+    -------
+    tuple
+        ``(LTVLifted, Increment, weight)``: the model, the estimate it was built from and
+        the least weight of the fitted estimate along the trial (1: kept as fitted).
+    """
+    N = increment.M.shape[0]
+    w = np.ones(N)
+    current = increment
+    half = max(int(window), 1) // 2
+    for halving in range(10):
+        lifted = increment_closed_loop(current, A, T_q, T_v, dt, prior_mass)
+        radius = np.abs(np.linalg.eigvals(lifted.A)).max(axis=1)
+        bad = ~(radius <= 1.0 + growth)  # NaN too
+        if not bad.any():
+            return lifted, current, float(w.min())
+        w[bad] = 0.0 if halving >= 8 else 0.5 * w[bad]
+        padded = np.pad(w, half, mode="edge")
+        w = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).min(axis=1)
+        mixed = [
+            w[:, None, None] * f + (1.0 - w[:, None, None]) * p0
+            for f, p0 in zip((increment.M, increment.C, increment.K), prior, strict=True)
+        ]
+        current = Increment(*mixed, increment.pairs, increment.residual)
+    return increment_closed_loop(current, A, T_q, T_v, dt, prior_mass), current, float(w.min())

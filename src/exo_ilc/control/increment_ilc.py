@@ -33,7 +33,12 @@ from collections.abc import Callable
 import numpy as np
 
 from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
-from exo_ilc.control.increment import Increment, IncrementEstimator, increment_closed_loop
+from exo_ilc.control.increment import (
+    Increment,
+    IncrementEstimator,
+    increment_closed_loop,
+    stable_closed_loop,
+)
 from exo_ilc.control.secant import SecantLifted, secant_pairs
 from exo_ilc.control.torque_limits import TorqueMap
 from exo_ilc.errors import ExoIlcInputError, UpdateRefused
@@ -82,7 +87,7 @@ class IncrementILC(LearningLaw):
         cutoff: float | None = None,
         history: Callable[[], list[TrialData]] | None = None,
         name: str | None = None,
-        secant_pairs: int = 0,
+        secant_pairs: int = 1,
     ):
         if not callable(linearize):
             raise ExoIlcInputError("increment_ilc needs the controller's linearization provider")
@@ -101,6 +106,7 @@ class IncrementILC(LearningLaw):
         self._best: tuple[float, np.ndarray] | None = None  # (|e|_2, u_ff) of the best trial
         self.scale = 1.0
         self.fit_weight = 1.0
+        self.stable_weight = 1.0
         self._lifted = None
         self._last = None
         self.last_error: np.ndarray | None = None
@@ -157,8 +163,12 @@ class IncrementILC(LearningLaw):
 
     def _model(self, parts):
         ctrl, nominal, t_q, t_v = parts
-        fitted = self.estimator.fit((nominal.A, nominal.dv, nominal.dq))
-        return increment_closed_loop(fitted, ctrl.A, t_q, t_v, self.dt, nominal.A), fitted
+        prior = (nominal.A, nominal.dv, nominal.dq)
+        fitted = self.estimator.fit(prior)
+        lifted, kept, self.stable_weight = stable_closed_loop(
+            fitted, prior, ctrl.A, t_q, t_v, self.dt, nominal.A
+        )
+        return lifted, kept
 
     def _step(self, trial: TrialData):
         """The step on the fitted increment; drawn towards the prior while it blows up.
@@ -261,6 +271,7 @@ class IncrementILC(LearningLaw):
             "increment_residual": np.full(n, inc.residual),
             "step_scale": np.full(n, scale),
             "fit_weight": np.full(n, self.fit_weight),
+            "stable_weight": np.full(n, self.stable_weight),
             "from_best_trial": np.full(n, float(base is not trial.u_ff)),
         }
         self.last_info = info

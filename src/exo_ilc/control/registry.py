@@ -382,7 +382,7 @@ register(
             "smoothness": Param(1e-3, lo=0.0, hi=1e6, per_joint=False),
             "forgetting": Param(1.0, hi=1.0, per_joint=False, **_POS),
             "cutoff": Param(0.0, lo=0.0, hi=1e4, per_joint=False),
-            "secant_pairs": Param(0, lo=0, hi=20, per_joint=False),
+            "secant_pairs": Param(1, lo=0, hi=20, per_joint=False),
         },
         needs=("linearize",),
     )

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io.tables import MAX_SAMPLES, MAX_TABLE_BYTES, check_sample_count, read_reference_file
@@ -186,6 +185,8 @@ class Reference:
         if not np.all(np.isfinite(q)):
             raise ExoIlcInputError("reference q contains NaN or Inf")
         if qd is None or qdd is None:
+            from scipy.interpolate import make_interp_spline  # slow to import: on first use
+
             spline = make_interp_spline(t, q, k=5)
             qd = spline.derivative(1)(t) if qd is None else qd
             qdd = spline.derivative(2)(t) if qdd is None else qdd
@@ -287,6 +288,8 @@ class Reference:
         dt : float
             New sample period (s).
         """
+        from scipy.interpolate import make_interp_spline  # slow to import: on first use
+
         t = time_grid(self.duration, dt)
         parts = [make_interp_spline(self.t, x, k=3)(t) for x in (self.q, self.qd, self.qdd)]
         return Reference(t, *parts, name=self.name)

@@ -7,16 +7,36 @@ interface; each of the paper's ambiguities is a named option of :class:`SgnPDD2O
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
 
 from exo_ilc.control.base import LearningLaw, LearningUpdate, TrialData, as_number
 from exo_ilc.control.schedules import AT_THRESHOLD, HOLE_FILL, StepSchedule
 from exo_ilc.errors import ExoIlcInputError
 
 __all__ = ["SgnPDD2Options", "SgnPDD2", "error_sums", "sign_with_deadband"]
+
+
+def _njit_on_first_call(func):
+    """``numba.njit(cache=True)(func)``, made at its first call.
+
+    Importing numba takes a tenth of a second or more, and most commands that import the laws
+    (every one that builds the registry) never run this one.
+    """
+    compiled = None
+
+    @functools.wraps(func)
+    def call(*args):
+        nonlocal compiled
+        if compiled is None:
+            from numba import njit
+
+            compiled = njit(cache=True)(func)
+        return compiled(*args)
+
+    return call
 
 
 def _trapezoid(x: np.ndarray, trial: TrialData) -> np.ndarray:
@@ -149,7 +169,7 @@ def sign_with_deadband(x: np.ndarray, tol: float) -> np.ndarray:
     return np.sign(x) * (np.abs(x) > tol)
 
 
-@njit(cache=True)
+@_njit_on_first_call
 def _trapezoid_error_sums(q_ref, q, qd_ref, qd, qdd_ref, qdd, dt):
     """se, s ed, s edd of eq. (13) as trapezoidal integrals on a uniform grid, one pass."""
     N, n = q.shape
@@ -165,7 +185,7 @@ def _trapezoid_error_sums(q_ref, q, qd_ref, qd, qdd_ref, qdd, dt):
     return se, sed, sedd
 
 
-@njit(cache=True)
+@_njit_on_first_call
 def _sign_step(base, q_ref, q, qd_ref, qd, qdd_ref, qdd, m, m1, m2, tol, out):
     """``out = base + sgn(e) M + sgn(ed) M' + sgn(edd) M''`` with the dead band, one pass."""
     N, n = q.shape

@@ -13,8 +13,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from exo_ilc.control.base import TrialData
-from exo_ilc.dynamics.identification import zero_phase_derivatives
-from exo_ilc.dynamics.rigid_body import inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import MAX_TABLE_BYTES
 from exo_ilc.reference import Reference
@@ -289,6 +287,8 @@ def computed_torque(model, q, qd, u) -> np.ndarray:
     (N, n) array
         N m.
     """
+    from exo_ilc.dynamics.rigid_body import inverse_dynamics_along  # Pinocchio: on first use
+
     return inverse_dynamics_along(model, q, qd, np.asarray(u, float))
 
 
@@ -369,6 +369,8 @@ def trial_data(table, ref: Reference, u_ff, feedback, model, limits, how=None) -
     q = sig["q"]
     qd, qdd = sig.get("qd"), sig.get("qdd")
     if qd is None or qdd is None:
+        from exo_ilc.dynamics.identification import zero_phase_derivatives  # heavy: on use
+
         _, qd_f, qdd_f = zero_phase_derivatives(ref.t, q)
         qd = qd_f if qd is None else qd
         qdd = qdd_f if qdd is None else qdd

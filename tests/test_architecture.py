@@ -239,11 +239,7 @@ LONG_FUNCTIONS: dict[str, int] = {
     "exo_ilc.sim.learning:run_learning": 177,
     "exo_ilc.dynamics.chain:serial_chain": 136,
     "exo_ilc.control.qp:LiftedQP.__init__": 119,
-    "exo_ilc.session.watch:watch": 118,
-    "exo_ilc.session.create:plan_session": 114,
-    "exo_ilc.session.serve:serve": 109,
     "exo_ilc.parallel.runner:run_tasks": 108,
-    "exo_ilc.session.serve:_handler": 103,
     "exo_ilc.dynamics.linearize:closed_loop_jacobians": 102,
     "exo_ilc.studies.cohort:run_cohort": 101,
 }

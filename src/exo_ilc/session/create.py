@@ -258,6 +258,41 @@ def plan_session(
     SessionPlan
     """
     limits = limits or SessionLimits()
+    _check_new_folder(root, urdf, body_mass, height, sex)
+    scenario = session_scenario(config, urdf)
+    user_law = None
+    config_raw = None
+    if config is not None:
+        config_raw = Path(config).read_bytes()
+        user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
+    name = law or user_law or DEFAULT_LAW
+    params = scenario.law_params if name == scenario.law_name else {}
+    check_params(name, params, scenario.n_joints, "law.params")
+    ref_path = Path(reference)
+    ref = Reference.from_file(
+        ref_path, columns, dt, "--dt", limits.max_file_bytes, joints=scenario.joint_names
+    )
+    ref_raw = ref_path.read_bytes()
+    urdf, params_arm, body_mass = _plan_arm(scenario, urdf, body_mass, height, sex)
+    return SessionPlan(
+        ref,
+        ref_path,
+        ref_raw,
+        list(columns) if columns else None,
+        dt,
+        None if urdf is None else Path(urdf),
+        params_arm,
+        config_raw,
+        scenario,
+        name,
+        params,
+        limits,
+        body_mass,
+    )
+
+
+def _check_new_folder(root: Path, urdf, body_mass, height, sex) -> None:
+    """Refuse a session folder that is not new and empty, or both kinds of arm."""
     if urdf is not None and (body_mass is not None or height is not None or sex):
         raise ExoIlcInputError("give either --urdf or --body-mass/--height/--sex, not both")
     if root.is_symlink():
@@ -278,20 +313,14 @@ def plan_session(
             raise ExoIlcInputError(f"{root}: exists and is not empty")
     if urdf is not None and not Path(urdf).is_file():
         raise ExoIlcInputError(f"--urdf: file not found: {str(urdf)!r}")
-    scenario = session_scenario(config, urdf)
-    user_law = None
-    config_raw = None
-    if config is not None:
-        config_raw = Path(config).read_bytes()
-        user_law = tomllib.loads(config_raw.decode()).get("law", {}).get("type")
-    name = law or user_law or DEFAULT_LAW
-    params = scenario.law_params if name == scenario.law_name else {}
-    check_params(name, params, scenario.n_joints, "law.params")
-    ref_path = Path(reference)
-    ref = Reference.from_file(
-        ref_path, columns, dt, "--dt", limits.max_file_bytes, joints=scenario.joint_names
-    )
-    ref_raw = ref_path.read_bytes()
+
+
+def _plan_arm(scenario, urdf, body_mass, height, sex):
+    """The session's arm: ``(urdf, None, None)`` or ``(None, ArmParameters, body_mass)``.
+
+    The URDF given, else the scenario's ``arm.urdf`` (unless an anthropometric arm is
+    asked for), else the anthropometric arm of the options and ``[arm]``.
+    """
     arm_cfg = scenario.config["arm"]
     anthropometric = body_mass is not None or height is not None or bool(sex)
     if urdf is None and arm_cfg["urdf"] and not anthropometric:
@@ -316,21 +345,7 @@ def plan_session(
             table=table,
             joints=scenario.n_joints,
         )
-    return SessionPlan(
-        ref,
-        ref_path,
-        ref_raw,
-        list(columns) if columns else None,
-        dt,
-        None if urdf is None else Path(urdf),
-        params_arm,
-        config_raw,
-        scenario,
-        name,
-        params,
-        limits,
-        body_mass if urdf is None else None,
-    )
+    return urdf, params_arm, body_mass if urdf is None else None
 
 
 def write_session(session_cls, store: SessionStore, wait: float, plan: SessionPlan, providers):

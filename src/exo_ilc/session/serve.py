@@ -235,6 +235,23 @@ def _media_type(value: str | None) -> str:
     return (value or "").split(";")[0].strip().lower()
 
 
+def _check_own_page(headers) -> None:
+    """Refuse a change that a page of another site may have sent (403, 415).
+
+    A page of another site can post a form or a no-cors fetch here, but not with this
+    content type (it needs a preflight the server never grants), and its browser names its
+    origin.
+    """
+    origin = headers.get("Origin")
+    own = "http://" + headers.get("Host", "").strip().lower()
+    if origin is not None and origin.strip().lower() != own:
+        raise RequestRefused(403, "only the session's own page may change it")
+    if headers.get("Sec-Fetch-Site", "same-origin") not in ("same-origin", "none"):
+        raise RequestRefused(403, "only the session's own page may change it")
+    if _media_type(headers.get("Content-Type")) != "application/json":
+        raise RequestRefused(415, "Content-Type: application/json is required")
+
+
 class _Server(ThreadingHTTPServer):
     """A threading HTTP server with a bound on simultaneous connections and quiet errors."""
 
@@ -371,20 +388,7 @@ def _handler(server: SessionServer, log: Callable[[str], None], host: str, port:
                 self._check_host()
                 if self.path.split("?")[0] != "/api/exclude":
                     raise RequestRefused(404, f"no action {self.path}")
-                # A page of another site can post a form or a no-cors fetch here, but not
-                # with this content type (it needs a preflight the server never grants),
-                # and its browser names its origin.
-                origin = self.headers.get("Origin")
-                own = "http://" + self.headers.get("Host", "").strip().lower()
-                if origin is not None and origin.strip().lower() != own:
-                    raise RequestRefused(403, "only the session's own page may change it")
-                if self.headers.get("Sec-Fetch-Site", "same-origin") not in (
-                    "same-origin",
-                    "none",
-                ):
-                    raise RequestRefused(403, "only the session's own page may change it")
-                if _media_type(self.headers.get("Content-Type")) != "application/json":
-                    raise RequestRefused(415, "Content-Type: application/json is required")
+                _check_own_page(self.headers)
                 trial, reason = exclusion_request(self._body())
                 x = server.exclude(trial, reason)
             except RequestRefused as exc:
@@ -468,33 +472,12 @@ def serve(
         thread = threading.Thread(target=http.serve_forever, name="session-page", daemon=True)
         thread.start()
         try:
-            log(f"session {session.root}: page {url} (loopback only unless --host)")
-            if host in (LOOPBACK, "localhost", "::1"):
-                log(
-                    f"from another machine: ssh -N -L {bound}:{name}:{bound} USER@THIS_HOST, "
-                    f"then open http://127.0.0.1:{bound}/"
-                )
-            else:
-                log(
-                    f"warning: serving on {host}: anyone who can reach this address can read "
-                    "the session and exclude trials (no authentication)"
-                )
+            _log_address(log, session, url, host, name, bound)
             state: dict = {"signal": None}
             handled = 0
-
-            def early(signum, frame):  # before the inbox is watched: nothing to finish
-                state["signal"] = signum
-                raise KeyboardInterrupt
-
-            previous = {sig: signal.signal(sig, early) for sig in (signal.SIGINT, signal.SIGTERM)}
-            try:
-                server.warm()
-            except KeyboardInterrupt:
+            if not _warm(server, state):
                 log("server stopped while starting (0 trial file(s) handled)")
                 return 128 + state["signal"]
-            finally:
-                for sig, handler in previous.items():
-                    signal.signal(sig, handler)
 
             def events(line: str) -> None:  # the server says its own first and last line
                 if not line.startswith(("watching ", "stopped watching")):
@@ -510,3 +493,37 @@ def serve(
     code = 128 + sig if sig in (signal.SIGINT, signal.SIGTERM) else 0
     log(f"server stopped ({handled} trial file(s) handled); the session is as committed")
     return code
+
+
+def _log_address(log: Callable, session: Session, url: str, host: str, name: str, bound: int):
+    """The page's address, and how to reach it from elsewhere (or a warning off loopback)."""
+    log(f"session {session.root}: page {url} (loopback only unless --host)")
+    if host in (LOOPBACK, "localhost", "::1"):
+        log(
+            f"from another machine: ssh -N -L {bound}:{name}:{bound} USER@THIS_HOST, "
+            f"then open http://127.0.0.1:{bound}/"
+        )
+    else:
+        log(
+            f"warning: serving on {host}: anyone who can reach this address can read "
+            "the session and exclude trials (no authentication)"
+        )
+
+
+def _warm(server: SessionServer, state: dict) -> bool:
+    """Warm the server's law; False when SIGINT / SIGTERM came first (``state["signal"]``)."""
+    import signal
+
+    def early(signum, frame):  # before the inbox is watched: nothing to finish
+        state["signal"] = signum
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, early) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        server.warm()
+    except KeyboardInterrupt:
+        return False
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return True

@@ -204,18 +204,9 @@ def watch(
             said[p] = text
             log(text)
 
-    def on_signal(signum, frame):
-        stop["now"] = True
-        state["signal"] = signum
-        if not stop["busy"]:
-            raise KeyboardInterrupt
-
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    for s in old:
-        signal.signal(s, on_signal)
-    log(f"watching {inbox} for trials of session {session.root} (Ctrl-C stops)")
-    start = time.monotonic()
-    try:
+    with contextlib.suppress(KeyboardInterrupt), _stopped_by_signals(stop, state):
+        log(f"watching {inbox} for trials of session {session.root} (Ctrl-C stops)")
+        start = time.monotonic()
         while not stop["now"]:
             now = time.monotonic()
             for p, why in _not_trials(inbox):
@@ -227,24 +218,9 @@ def watch(
                     continue
                 if done.get(p) == (st.st_size, st.st_mtime_ns):
                     continue
-                name = printable_name(p.name)
-                stop["busy"] = True
-                try:
-                    log(add(p).message())
-                except SessionBusy as exc:
-                    once_per_file(p, f"{name}: pending, will retry: {' '.join(str(exc).split())}")
+                if not _add_one(p, add, log, once_per_file, stop):
                     pending.add(p)
                     continue
-                except ExoIlcInputError as exc:
-                    log(f"{name}: refused: {' '.join(str(exc).split())}")
-                except OSError as exc:
-                    once_per_file(p, f"{name}: pending, will retry: {exc}")
-                    pending.add(p)
-                    continue
-                except Exception as exc:  # a fault of the toolkit must not stop the watcher
-                    log(f"{name}: not added: internal error {type(exc).__name__}: {exc}")
-                finally:
-                    stop["busy"] = False
                 said.pop(p, None)
                 pending.discard(p)
                 done[p] = (st.st_size, st.st_mtime_ns)
@@ -254,15 +230,55 @@ def watch(
             if once and now - start >= settle:
                 break
             time.sleep(interval)
-    except KeyboardInterrupt:
-        pass
+    left = f"; {len(pending)} file(s) left pending, not added" if pending else ""
+    log(f"stopped watching; {handled} file(s) handled{left}")
+    return handled
+
+
+@contextlib.contextmanager
+def _stopped_by_signals(stop: dict, state: dict):
+    """SIGINT and SIGTERM set ``stop["now"]`` (and ``state["signal"]``) for the block.
+
+    Outside an add (``stop["busy"]`` false) they also interrupt it (KeyboardInterrupt); an
+    add under way is finished first. The handlers before the block are restored after it.
+    """
+
+    def on_signal(signum, frame):
+        stop["now"] = True
+        state["signal"] = signum
+        if not stop["busy"]:
+            raise KeyboardInterrupt
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in old:
+        signal.signal(s, on_signal)
+    try:
+        yield
     finally:
         for s, h in old.items():
             with contextlib.suppress(ValueError, TypeError):
                 signal.signal(s, h)
-    left = f"; {len(pending)} file(s) left pending, not added" if pending else ""
-    log(f"stopped watching; {handled} file(s) handled{left}")
-    return handled
+
+
+def _add_one(p: Path, add: Callable, log: Callable, once_per_file: Callable, stop: dict) -> bool:
+    """Add one complete file and log what became of it; False: left pending, to retry."""
+    name = printable_name(p.name)
+    stop["busy"] = True
+    try:
+        log(add(p).message())
+    except SessionBusy as exc:
+        once_per_file(p, f"{name}: pending, will retry: {' '.join(str(exc).split())}")
+        return False
+    except ExoIlcInputError as exc:
+        log(f"{name}: refused: {' '.join(str(exc).split())}")
+    except OSError as exc:
+        once_per_file(p, f"{name}: pending, will retry: {exc}")
+        return False
+    except Exception as exc:  # a fault of the toolkit must not stop the watcher
+        log(f"{name}: not added: internal error {type(exc).__name__}: {exc}")
+    finally:
+        stop["busy"] = False
+    return True
 
 
 def _not_trials(inbox: Path) -> list[Path]:

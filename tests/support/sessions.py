@@ -20,6 +20,7 @@ import numpy as np
 
 from exo_ilc.io import atomic_write_bytes, csv_bytes
 from exo_ilc.reference import Reference
+from exo_ilc.session.parsed import CACHE
 from exo_ilc.session.session import Session
 from tests.support.cli import EXO_ILC, REPO
 
@@ -87,9 +88,15 @@ def synthetic_trial(session: Session, path: Path, scale=1e-2, seed=0, extra=()) 
 
 
 def tree_digest(folder: Path) -> dict:
-    """relative path -> sha256 of every file under ``folder`` (hidden ones included)."""
+    """relative path -> sha256 of every file under ``folder`` (hidden ones included).
+
+    A session's ``cache/`` is left out: the parsed copies of its stored files
+    (:mod:`exo_ilc.session.parsed`), which any command that reads them may add.
+    """
     out = {}
     for p in sorted(folder.rglob("*")):
+        if p.relative_to(folder).parts[0] == CACHE and (folder / "session.json").is_file():
+            continue
         if p.is_file():
             out[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
         else:

@@ -26,6 +26,7 @@ from exo_ilc.io import (
     table_text,
 )
 from exo_ilc.reference import Reference
+from exo_ilc.session.parsed import cached_table
 
 __all__ = [
     "N",
@@ -154,7 +155,11 @@ def read_feedforward(path: str | os.PathLike, raw: bytes | None = None, joints=N
     """
     text = None if raw is None else table_text(path, raw)
     aliases = joint_aliases(("u_ff", "tau_ff"), joints)
-    table = read_csv_table(path, feedforward_columns(joints), text=text, aliases=aliases)
+
+    def read():
+        return read_csv_table(path, feedforward_columns(joints), text=text, aliases=aliases)
+
+    table = read() if text is None else cached_table(path, text, f"feedforward {joints!r}", read)
     return Feedforward(
         table.column("t").copy(),
         _columns_of(table, joint_columns("u_ff", joints)),

@@ -32,7 +32,7 @@ import numpy as np
 from exo_ilc.control.base import PDFeedback, TrialData
 from exo_ilc.control.wrappers import TorqueGuard
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import read_text_table, read_trial_csv, table_text
+from exo_ilc.io import read_text_table, table_text
 from exo_ilc.reference import Reference
 from exo_ilc.session import DEFAULT_LAW, safety
 from exo_ilc.session.create import plan_session, session_scenario, write_session
@@ -56,6 +56,7 @@ from exo_ilc.session.ingest import (
     trial_data,
     trial_summary,
 )
+from exo_ilc.session.parsed import read_trial_csv
 from exo_ilc.session.providers import default_providers
 from exo_ilc.session.status import AddResult, SessionStatus, TrialRow
 from exo_ilc.session.store import LOCK_WAIT, SessionStore

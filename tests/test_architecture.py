@@ -234,12 +234,7 @@ def test_no_private_name_is_used_outside_its_folder():
 MAX_FUNCTION_LINES = 100
 #: Functions still over the limit (their length now), being split along their seams: this
 #: list only shrinks, and a function that got shorter must have its number lowered.
-LONG_FUNCTIONS: dict[str, int] = {
-    "exo_ilc.session.watch:watch": 118,
-    "exo_ilc.session.create:plan_session": 114,
-    "exo_ilc.session.serve:serve": 109,
-    "exo_ilc.session.serve:_handler": 103,
-}
+LONG_FUNCTIONS: dict[str, int] = {}
 
 
 def _function_lengths() -> dict[str, int]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from exo_ilc.io import atomic_write_bytes, csv_bytes
 from exo_ilc.reference import Reference
+from exo_ilc.session.parsed import CACHE
 from exo_ilc.session.session import Session
 from tests.support.cli import EXO_ILC, REPO
 
@@ -95,9 +96,15 @@ def stored_positions(root: Path, record: dict, n: int) -> tuple[np.ndarray, np.n
 
 
 def tree_digest(folder: Path) -> dict:
-    """relative path -> sha256 of every file under ``folder`` (hidden ones included)."""
+    """relative path -> sha256 of every file under ``folder`` (hidden ones included).
+
+    A session's ``cache/`` is left out: the parsed copies of its stored files
+    (:mod:`exo_ilc.session.parsed`), which any command that reads them may add.
+    """
     out = {}
     for p in sorted(folder.rglob("*")):
+        if p.relative_to(folder).parts[0] == CACHE and (folder / "session.json").is_file():
+            continue
         if p.is_file():
             out[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
         else:

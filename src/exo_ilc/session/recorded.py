@@ -14,10 +14,11 @@ from __future__ import annotations
 
 from exo_ilc.control.base import TrialData
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.io import read_trial_csv, table_text
+from exo_ilc.io import table_text
 from exo_ilc.report.movement import trial_measures
 from exo_ilc.session.formats import Feedforward, read_feedforward
 from exo_ilc.session.ingest import trial_data
+from exo_ilc.session.parsed import read_trial_csv
 from exo_ilc.session.status import SessionStatus
 
 __all__ = ["Recorded", "movement_measures"]

@@ -43,7 +43,6 @@ from exo_ilc.dynamics.linearize import closed_loop_jacobians
 from exo_ilc.dynamics.rigid_body import ArmModel, forward_dynamics_along, inverse_dynamics_along
 from exo_ilc.errors import ExoIlcInputError, UpdateRefused
 from exo_ilc.reference import Reference
-from exo_ilc.savgol import savgol_filter
 from exo_ilc.sim.nonlinear import NonlinearPlant
 from exo_ilc.sim.plant import StateBound
 
@@ -138,8 +137,10 @@ class PatientModelOptions:
 def _smooth(q: np.ndarray, window: int) -> np.ndarray:
     if window <= 1:
         return q
+    from scipy.signal import savgol_filter  # slow to import: only when a model smooths
+
     window = min(window | 1, (q.shape[0] - 1) | 1)
-    return savgol_filter(q, window, min(4, window - 1))
+    return savgol_filter(q, window, min(4, window - 1), axis=0, mode="interp")
 
 
 class _Learned(LearnedModel):

@@ -203,10 +203,7 @@ def _private_definitions(tree: ast.AST) -> set[str]:
 
 TREES = {name: ast.parse(path.read_text(), str(path)) for name, path in MODULES.items()}
 #: Private names still read outside their folder ("module uses name"): this set only shrinks.
-PRIVATE_CROSSINGS = {
-    # the patient model's cache of which trials the identifier holds (PatientIdentifier._trials)
-    "exo_ilc.session.providers uses _trials",
-}
+PRIVATE_CROSSINGS: set[str] = set()
 
 
 def test_no_private_name_is_used_outside_its_folder():

@@ -327,6 +327,11 @@ class PatientIdentifier(TrialResiduals):
         """Trials held (at most ``window``)."""
         return len(self._trials)
 
+    @property
+    def held(self) -> tuple:
+        """The trials held, oldest first (``MeasuredTrial``: t, q, qd, qdd, tau, F)."""
+        return tuple(self._trials)
+
     def _set_theta(self, theta: np.ndarray) -> None:
         for b, i in enumerate(self.body_ids):
             self._model.inertias[i] = inertia_from_log_cholesky(theta[10 * b : 10 * b + 10])

@@ -102,7 +102,7 @@ class SessionPatientModel:
         trials = [session.recorded_trial(learnable[i], records) for i in chosen]
         out = cls(make, trials)
         held = [next((i for i, tr in zip(chosen, trials, strict=True) if m.tau is tr.tau), None)
-                for m in out.identifier._trials]  # fmt: skip
+                for m in out.identifier.held]  # fmt: skip
         if shas and None not in held:
             doc = {"key": key, "trials": shas, "held": held}
             with contextlib.suppress(OSError):  # a read-only (archived) session: no cache

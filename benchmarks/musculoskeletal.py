@@ -123,6 +123,12 @@ def _grid() -> dict:
         add(patient, ref, "patient_ilc", {"cutoff": 10}, "cutoff10", trials=10)
     for patient in ("passive", "tone_0.03", "tone_0.05"):
         add(patient, "note_2.5s", "patient_ilc", {"cutoff": 20}, "cutoff20", trials=10)
+    # without the secant pair (the default's one): noise-free and with encoder noise
+    for patient, ref in (("passive", "reach_2s"), ("passive", "reach_and_return_4s"),
+                         ("noise", "reach_2s"), ("noise", "note_2.5s")):  # fmt: skip
+        add(patient, ref, "patient_ilc", {"secant_pairs": 0}, "secant0")
+    for ref in ("reach_2s", "note_2.5s"):
+        add("noise", ref, "patient_ilc", {"secant_pairs": 0, "cutoff": 10}, "secant0_cutoff10")
     # the threshold between the rigid identification's steps and the increment's
     add("tone_0.03", "note_2.5s", "patient_ilc", {"rigid_residual": 0.15}, "rigid0.15", trials=10)
     for ref in ("reach_2s", "note_2.5s"):

@@ -140,7 +140,7 @@ class LTVLifted(LiftedModel):
     """
 
     def __init__(self, A, B, C):
-        A, B, C = (np.asarray(x, float) for x in (A, B, C))
+        A, B, C = (np.ascontiguousarray(x, float) for x in (A, B, C))
         if A.ndim != 3 or A.shape[1] != A.shape[2]:
             raise ExoIlcInputError(f"LTV A must have shape (N, m, m), got {A.shape}")
         N, m = A.shape[:2]
@@ -168,14 +168,10 @@ class LTVLifted(LiftedModel):
         du : (N, n) array
             Feedforward changes (rad/s^2).
         """
+        from exo_ilc.control.ltv_kernels import states
+
         du = self._check(du, self.n, "du")
-        x = np.zeros((self.N, self.m))
-        A, B = self.A, self.B
-        xk = np.zeros(self.m)
-        for k in range(self.N - 1):
-            xk = A[k] @ xk + B[k] @ du[k]
-            x[k + 1] = xk
-        return x
+        return states(self.A, self.B, np.ascontiguousarray(du))
 
     def P(self, du):
         """P du: the time-varying state recursion driven by du, seen through C.
@@ -190,14 +186,10 @@ class LTVLifted(LiftedModel):
         Overrides :meth:`LiftedModel.PT`.
         """
         # (P^T e)_j = B_j^T mu_{j+1},  mu_k = C^T e_k + A_k^T mu_{k+1},  mu_N = 0.
+        from exo_ilc.control.ltv_kernels import adjoint
+
         e = self._check(e, self.p, "e")
-        out = np.zeros((self.N, self.n))
-        A, B, Ct = self.A, self.B, self.C.T
-        mu = np.zeros(self.m)
-        for k in range(self.N - 1, 0, -1):
-            mu = Ct @ e[k] + A[k].T @ mu if k < self.N - 1 else Ct @ e[k]
-            out[k - 1] = B[k - 1].T @ mu
-        return out
+        return adjoint(self.A, self.B, np.ascontiguousarray(self.C.T), np.ascontiguousarray(e))
 
     def norm_optimal_step(self, e, q: float, r: float):
         """The Riccati solution of ``min q sum |e_k - y_k|^2 + r sum |du_k|^2`` (O(N m^3)).
@@ -212,42 +204,12 @@ class LTVLifted(LiftedModel):
         from x_0 = 0 with ``du_k = -K_k x_k + H_k^-1 B_k^T s_{k+1}``. The result equals
         ``(q P^T P + r I)^-1 q P^T e`` (checked against the dense matrix in the tests).
         """
+        from exo_ilc.control.ltv_kernels import riccati_step
+
         e = self._check(e, self.p, "e")
         if not (q > 0 and r > 0):
             raise ExoIlcInputError("norm-optimal weights q and r must be positive")
-        N, m, n = self.N, self.m, self.n
-        A, B, C = self.A, self.B, self.C
-        qCtC = q * (C.T @ C)
-        Ks = np.zeros((N, n, m))
-        Gs = np.zeros((N, n, m))  # H^-1 B^T
-        svec = np.zeros((N + 1, m))
-        S = np.zeros((m, m))
-        s = np.zeros(m)
-        rI = r * np.eye(n)
-        for k in range(N - 1, -1, -1):
-            # V_{k+1} = (S, s); stage k: choose du_k, pay q|e_k - C x_k|^2.
-            if k < N - 1:
-                Ak, Bk = A[k], B[k]
-                SB = S @ Bk
-                H = rI + Bk.T @ SB
-                G = np.linalg.solve(H, Bk.T)
-                Kk = G @ (S @ Ak)
-                Ks[k], Gs[k] = Kk, G
-                AmBK = Ak - Bk @ Kk
-                S_new = qCtC + Ak.T @ S @ AmBK
-                s_new = q * (C.T @ e[k]) + AmBK.T @ s
-            else:
-                S_new = qCtC
-                s_new = q * (C.T @ e[k])
-            svec[k + 1] = s
-            S = 0.5 * (S_new + S_new.T)
-            s = s_new
-        du = np.zeros((N, n))
-        x = np.zeros(m)
-        for k in range(N - 1):
-            du[k] = -Ks[k] @ x + Gs[k] @ svec[k + 1]
-            x = A[k] @ x + B[k] @ du[k]
-        return du
+        return riccati_step(self.A, self.B, self.C, np.ascontiguousarray(e), float(q), float(r))
 
     def solve_shifted(self, e):
         """du with ``C x_{k+1} = e_{k+1}`` (requires C B_k invertible, relative degree one).

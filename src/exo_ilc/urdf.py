@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
-import yourdfpy
 from lxml import etree
 
 from exo_ilc.arm import ArmParameters, LimbParameters, Segment
@@ -28,6 +27,10 @@ from exo_ilc.errors import ExoIlcInputError
 from exo_ilc.io import atomic_write_bytes, captured_stderr_fd, check_outside_session
 from exo_ilc.meshes import MissingMeshWarning, package_dirs, resolve_mesh
 from exo_ilc.urdf_chain import check_inertia_moves, check_limits, check_serial, weld_off_chain
+
+if TYPE_CHECKING:  # yourdfpy imports trimesh (half a second): imported where it is used
+    import trimesh
+    import yourdfpy
 
 __all__ = [
     "arm_urdf_text",
@@ -68,6 +71,8 @@ def _keep_name(fname: str) -> str:
 
 
 def _frustum_mesh(seg: Segment, sections: int = 32) -> trimesh.Trimesh:
+    import trimesh
+
     # Profile in the (radius, z) plane, revolved about z; the link hangs along -z.
     # Ordered from the distal end up so that the faces point outwards.
     profile = np.array(
@@ -83,6 +88,8 @@ def _translation(x: float, y: float, z: float) -> np.ndarray:
 
 
 def _link(seg: Segment, mesh_name: str) -> yourdfpy.Link:
+    import yourdfpy
+
     f = seg.frustum
     inertial = yourdfpy.Inertial(
         origin=_translation(0.0, 0.0, -seg.com), mass=f.mass, inertia=seg.inertia_tensor()
@@ -112,6 +119,8 @@ def _chain(params: ArmParameters | LimbParameters) -> list[tuple]:
 
 
 def _arm_robot(params: ArmParameters | LimbParameters) -> yourdfpy.Robot:
+    import yourdfpy
+
     links = [yourdfpy.Link(name="shoulder_base")]
     joints = []
     parent = "shoulder_base"
@@ -164,6 +173,8 @@ def arm_urdf_text(params: ArmParameters | LimbParameters) -> str:
         text is saved; nothing is written and the meshes are not needed to build a
         dynamic model from it (``pinocchio.buildModelFromXML``).
     """
+    import yourdfpy
+
     robot = _arm_robot(params)
     urdf = yourdfpy.URDF(
         robot=robot, build_scene_graph=False, load_meshes=False, filename_handler=_keep_name
@@ -210,6 +221,8 @@ def write_arm_urdf(params: ArmParameters | LimbParameters, path: str | os.PathLi
         raise ExoIlcInputError(f"URDF output path must end in .urdf, got {str(path)!r}")
     check_outside_session(path, "--out")
     check_outside_session(path.parent / "meshes" / "x.obj", "--out")
+    import trimesh
+
     text = arm_urdf_text(params)
     for seg in params.segments:
         obj = trimesh.exchange.obj.export_obj(_frustum_mesh(seg), include_normals=False)
@@ -397,6 +410,8 @@ def load_urdf(path: str | os.PathLike) -> yourdfpy.URDF:
         :func:`check_numbers`), a structurally invalid URDF, or a link whose mass or inertia
         is not physical.
     """
+    import yourdfpy
+
     path = Path(path)
     if not path.is_file():
         raise ExoIlcInputError(f"URDF file not found: {str(path)!r}")
@@ -443,7 +458,9 @@ class UrdfModels:
     welded : tuple of str
         Movable joints made fixed (at q = 0) because they are off the chain to ``tip``.
     urdf : yourdfpy.URDF or None
-        The file as :func:`load_urdf` read it (joint types as written, before welding).
+        The file as :func:`load_urdf` read it (None when built ``checked``).
+    joint_types : dict of str to str
+        Each joint's type as written (before welding).
     """
 
     model: object
@@ -452,6 +469,7 @@ class UrdfModels:
     missing_meshes: tuple[str, ...] = ()
     welded: tuple[str, ...] = ()
     urdf: yourdfpy.URDF | None = None
+    joint_types: dict = field(default_factory=dict)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -479,7 +497,7 @@ def _resolve_geometry(root, path: Path) -> list[str]:
 
 
 def build_models(
-    path: str | os.PathLike, tip: str | None = None, geometry: bool = True
+    path: str | os.PathLike, tip: str | None = None, geometry: bool = True, checked: bool = False
 ) -> UrdfModels:
     """Build the Pinocchio model and geometry of a serial-chain URDF, checked by :func:`load_urdf`.
 
@@ -493,6 +511,10 @@ def build_models(
         ``"panda_hand"`` keeps the Panda's seven arm joints and welds its fingers.
     geometry : bool
         False builds the dynamic model only (no mesh is looked up or read).
+    checked : bool
+        The file is one that passed :func:`load_urdf` before, unchanged (a session's copy of
+        its arm, read against its recorded sha256): yourdfpy's reading (which imports
+        trimesh, half a second) is skipped; every other check below still runs.
 
     Returns
     -------
@@ -516,8 +538,15 @@ def build_models(
     import pinocchio as pin
 
     path = Path(path)
-    urdf = load_urdf(path)  # numbers, structure and physics, naming the link or joint
-    root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
+    # numbers, structure and physics, naming the link or joint
+    urdf = None if checked else load_urdf(path)
+    try:
+        root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False))
+    except (OSError, etree.XMLSyntaxError) as exc:  # only when checked: load_urdf read it
+        raise ExoIlcInputError(f"{path}: not a readable URDF ({exc})") from None
+    if checked:
+        check_numbers(root.getroot(), str(path))
+    types = {j.get("name"): j.get("type") for j in root.getroot().findall("joint")}
     welded = weld_off_chain(root.getroot(), tip, str(path)) if tip is not None else []
     check_serial(root.getroot(), str(path))
     check_limits(root.getroot(), str(path))
@@ -551,4 +580,4 @@ def build_models(
             MissingMeshWarning,
             stacklevel=2,
         )
-    return UrdfModels(model, shapes[0], shapes[1], tuple(missing), tuple(welded), urdf)
+    return UrdfModels(model, shapes[0], shapes[1], tuple(missing), tuple(welded), urdf, types)

@@ -68,7 +68,13 @@ class ArmModel:
     urdf_path: Path | None = None
 
     @classmethod
-    def load(cls, path: str | os.PathLike, gravity=(0.0, 0.0, -9.81)) -> ArmModel:
+    def load(
+        cls,
+        path: str | os.PathLike,
+        gravity=(0.0, 0.0, -9.81),
+        geometry: bool = True,
+        checked: bool = False,
+    ) -> ArmModel:
         """Load and check a URDF (physical inertias, one DOF per joint).
 
         Parameters
@@ -78,15 +84,21 @@ class ArmModel:
             :func:`exo_ilc.urdf.build_models` (a mesh not found is left out, with a warning).
         gravity : (3,) array_like
             Gravity vector of the model.
+        geometry : bool
+            False: the dynamics only (empty geometry, no mesh read; what learning needs,
+            playback needs the meshes).
+        checked : bool
+            The file passed these checks before, unchanged (see
+            :func:`exo_ilc.urdf.build_models`): the model is built without yourdfpy.
 
         Returns
         -------
         ArmModel
         """
         path = Path(path)
-        built = build_models(path)  # numbers, structure and physics, naming the link or joint
-        types = {j.name: j.type for j in built.urdf.robot.joints}
-        _check_joints(built.model, str(path), types)
+        # numbers, structure and physics, naming the link or joint
+        built = build_models(path, geometry=geometry, checked=checked)
+        _check_joints(built.model, str(path), built.joint_types)
         built.model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
         return cls(built.model, built.collision_model, built.visual_model, path)
 

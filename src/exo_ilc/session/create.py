@@ -77,7 +77,7 @@ def session_effort_limit(plan, model) -> list[float]:
 SESSION_UNSET = {("reference", "q_final"): lambda n: [0.0] * n}
 
 
-def session_scenario(config=None, urdf=None):
+def session_scenario(config=None, urdf=None, joints=None):
     """The scenario of a session: the config's (or the paper's), for the session's arm.
 
     A session's motion is its reference file, so on an arm of any number of joints the
@@ -92,6 +92,9 @@ def session_scenario(config=None, urdf=None):
         The session's URDF when it is not the scenario's arm: unless its joints are the
         scenario's, the scenario is loaded for this arm (``[arm] urdf``: its joints, the
         per-joint values of the config for them, the defaults chosen for them).
+    joints : sequence of str, optional
+        The joint names of ``urdf`` when its model is at hand (it is then not loaded again
+        to name them).
 
     Returns
     -------
@@ -103,7 +106,7 @@ def session_scenario(config=None, urdf=None):
     if urdf is None:
         return load_scenario(config, unset=SESSION_UNSET)
     urdf = Path(urdf).resolve()
-    names = arm_joint_names({"urdf": str(urdf)}, Path)
+    names = tuple(joints) if joints is not None else arm_joint_names({"urdf": str(urdf)}, Path)
     try:
         scenario = load_scenario(config, unset=SESSION_UNSET)
     except ExoIlcInputError:  # a config written for this arm: read it for this arm

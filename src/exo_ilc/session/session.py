@@ -221,7 +221,8 @@ class Session(Recorded, Intake):
             if cfg:
                 self.store.read_checked(cfg, self.meta.get("hashes", {}).get(cfg))
             urdf = self.store.path(self.meta["arm"]["urdf"])
-            self._scenario = session_scenario(self.store.path(cfg) if cfg else None, urdf)
+            config = self.store.path(cfg) if cfg else None
+            self._scenario = session_scenario(config, urdf, self.model.joint_names)
         return self._scenario
 
     @property
@@ -246,7 +247,11 @@ class Session(Recorded, Intake):
 
             arm = self.meta["arm"]
             self.store.read_checked(arm["urdf"], arm.get("sha256"))
-            self._model = ArmModel.load(self.store.path(arm["urdf"]))
+            # The copy made and checked when the session was created, its sha256 verified:
+            # built by Pinocchio alone (no yourdfpy, no meshes: playback loads its own).
+            checked = bool(arm.get("sha256"))
+            path = self.store.path(arm["urdf"])
+            self._model = ArmModel.load(path, geometry=False, checked=checked)
         return self._model
 
     @property

@@ -83,34 +83,47 @@ def _stage_derivatives(patient, controller, h, q, qd, u, eta):
     """Per sample and RK4 stage: ``Fq, Fv`` = d a / d(q_s, qd_s) at fixed u, ``Fu`` = d a / d u.
 
     Each (N, 4, n, n); the stages are those of the step the plant takes from every sample.
+    Stage by stage over all samples: one Pinocchio call of each kind per sample and stage,
+    the products and the next stage's states batched over the samples.
     """
     N, n = q.shape
-    pd, cd = patient.createData(), controller.createData()
-    rnea, aba = pin.rnea, pin.aba
-    rnea_d, aba_d = pin.computeRNEADerivatives, pin.computeABADerivatives
     Fq = np.empty((N, 4, n, n))
     Fv = np.empty((N, 4, n, n))
     Fu = np.empty((N, 4, n, n))
-    for k in range(N):
-        x_q, x_v, uk, et = q[k], qd[k], u[k], eta[k]
-
-        def stage(qs, vs, s, k=k, uk=uk, et=et):
-            tau = rnea(controller, cd, qs, vs, uk)
-            dt_dq, dt_dv, Mc = rnea_d(controller, cd, qs, vs, uk)
-            da_dq, da_dv, Minv = aba_d(patient, pd, qs, vs, tau)
-            Fq[k, s] = da_dq + Minv @ dt_dq
-            Fv[k, s] = da_dv + Minv @ dt_dv
-            Fu[k, s] = Minv @ Mc
-            return aba(patient, pd, qs, vs, tau) + et
-
-        a1 = stage(x_q, x_v, 0)
-        q2, v2 = x_q + 0.5 * h * x_v, x_v + 0.5 * h * a1
-        a2 = stage(q2, v2, 1)
-        q3, v3 = q2 + 0.25 * h * h * a1, x_v + 0.5 * h * a2
-        a3 = stage(q3, v3, 2)
-        q4, v4 = x_q + h * x_v + 0.5 * h * h * a2, x_v + h * a3
-        stage(q4, v4, 3)
+    a1 = _stage(patient, controller, q, qd, u, eta, (Fq, Fv, Fu), 0)
+    q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
+    a2 = _stage(patient, controller, q2, v2, u, eta, (Fq, Fv, Fu), 1)
+    q3, v3 = q2 + 0.25 * h * h * a1, qd + 0.5 * h * a2
+    a3 = _stage(patient, controller, q3, v3, u, eta, (Fq, Fv, Fu), 2)
+    q4, v4 = q + h * qd + 0.5 * h * h * a2, qd + h * a3
+    _stage(patient, controller, q4, v4, u, eta, (Fq, Fv, Fu), 3)
     return Fq, Fv, Fu
+
+
+def _stage(patient, controller, qs, vs, u, eta, out, s):
+    """RK4 stage ``s`` at every sample: its derivatives into ``out[...][:, s]``, its a (N, n).
+
+    ``tau = RNEA_c(q_s, qd_s, u)`` (eq. 9), ``a = ABA_p(q_s, qd_s, tau) + eta``; ``Fq =
+    d ABA / dq + A_p^-1 d tau / dq``, ``Fv`` likewise, ``Fu = A_p^-1 A_c``.
+    """
+    N, n = qs.shape
+    pd, cd = patient.createData(), controller.createData()
+    rnea, aba = pin.rnea, pin.aba
+    rnea_d, aba_d = pin.computeRNEADerivatives, pin.computeABADerivatives
+    da_dq, da_dv, Minv = (np.empty((N, n, n)) for _ in range(3))
+    dt_dq, dt_dv, Mc = (np.empty((N, n, n)) for _ in range(3))
+    a = np.empty((N, n))
+    for k in range(N):
+        x_q, x_v, uk = qs[k], vs[k], u[k]
+        tau = rnea(controller, cd, x_q, x_v, uk)
+        dt_dq[k], dt_dv[k], Mc[k] = rnea_d(controller, cd, x_q, x_v, uk)
+        da_dq[k], da_dv[k], Minv[k] = aba_d(patient, pd, x_q, x_v, tau)
+        a[k] = aba(patient, pd, x_q, x_v, tau)
+    Fq, Fv, Fu = out
+    Fq[:, s] = da_dq + Minv @ dt_dq
+    Fv[:, s] = da_dv + Minv @ dt_dv
+    Fu[:, s] = Minv @ Mc
+    return a + eta
 
 
 def _through_the_stages(Fq, Fv, Fu, K, h):

@@ -62,6 +62,11 @@ def check_sample_count(where, samples: int) -> None:
         )
 
 
+#: The control characters a text table may not hold (tab, newline and return it may).
+_CONTROL = r"[\x01-\x08\x0b\x0c\x0e-\x1f\x7f]"
+_TEXT_BYTES = bytes(b for b in range(256) if not re.fullmatch(_CONTROL.encode(), bytes([b])))
+
+
 def table_text(path, raw: bytes) -> str:
     """The text of a table file's bytes, refusing what is not a complete text file.
 
@@ -97,7 +102,9 @@ def table_text(path, raw: bytes) -> str:
         raise ExoIlcInputError(
             f"{path}: binary data (not UTF-8 text at offset {exc.start}), not a text table"
         ) from None
-    bad = re.search(r"[\x01-\x08\x0b\x0c\x0e-\x1f\x7f]", text)
+    # Bytes first (one pass of bytes.translate, ~100 times faster than the search); the
+    # control characters are single bytes that no other UTF-8 character's bytes contain.
+    bad = raw.translate(None, _TEXT_BYTES) and re.search(_CONTROL, text)
     if bad:
         raise ExoIlcInputError(
             f"{path}: binary data (control character {bad.group()!r} at offset {bad.start()})"

@@ -52,7 +52,7 @@ def _same(a, b) -> bool:
 def test_the_trials_read_from_the_copies_are_the_files_numbers_bit_for_bit(stored, tmp_path):
     s = _copy(stored, tmp_path)
     first = s.trials()  # parses, writes the copies
-    assert len(list((tmp_path / "S" / CACHE).iterdir())) == 4  # 2 trials, 2 feedforwards
+    assert len(list((tmp_path / "S" / CACHE).iterdir())) == 5  # 2 trials, 2 ffs, reference
     again = Session.open(tmp_path / "S").trials()  # from the copies
     for a, b in zip(first, again, strict=True):
         for name in ("q", "qd", "qdd", "tau", "u_ff"):

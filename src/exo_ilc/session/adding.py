@@ -26,6 +26,7 @@ from exo_ilc.session.ingest import (
     on_grid,
     trial_summary,
 )
+from exo_ilc.session.parsed import keep_parse, trial_reader
 from exo_ilc.session.recorded import movement_measures
 from exo_ilc.session.status import AddResult
 
@@ -211,6 +212,9 @@ class Intake:
         # Writes: content first (named by nothing yet), then the record (commit point),
         # then what is derived from the records.
         self.store.commit_trial(item.sha, item.raw, files, k, record)
+        # Its parse is the stored copy's: the next process reads the numbers, not the CSV.
+        stored = self.store.path(f"trials/{item.sha}.csv")
+        keep_parse(stored, item.raw.decode(), trial_reader(self.joints), item.table)
         self.store.recover(self.meta, [*records, record])
         self._law_seen = (k, len(exclusions))
         reason = verdict["reason"]

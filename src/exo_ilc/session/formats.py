@@ -195,6 +195,10 @@ def read_session_reference(path, raw: bytes | None = None, joints=N) -> Referenc
         Named ``session``.
     """
     text = None if raw is None else table_text(path, raw)
-    table = read_csv_table(path, reference_columns(joints), text=text)
+
+    def read():
+        return read_csv_table(path, reference_columns(joints), text=text)
+
+    table = read() if text is None else cached_table(path, text, f"reference {joints!r}", read)
     q, qd, qdd = (_columns_of(table, joint_columns(p, joints)) for p in ("q", "qd", "qdd"))
     return Reference(table.column("t"), q, qd, qdd, name="session")

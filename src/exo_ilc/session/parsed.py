@@ -5,7 +5,8 @@ again and again (the increment law replays every trial, so an add at trial 20 re
 and their feedforwards): parsing a 3001-row CSV of 17-digit numbers takes 20-30 ms, reading
 its binary copy well under one. The stored files never change (``trials/<sha256>.csv``,
 ``feedforward/ff_<k>.csv``, each checked against its recorded sha256 before it is parsed), so
-their parse is kept beside them:
+their parse is kept beside them (and that of ``reference.csv``, whose sha256 the session
+records; a trial's from the parse of the file it came in as, :func:`keep_parse`):
 
 * the key is the sha256 of what the parse depends on -- the file's text, which reader, the
   joints -- so a copy is never used for another text or another reading of it;
@@ -32,20 +33,24 @@ import numpy as np
 from exo_ilc import io as exo_io
 from exo_ilc.io import MAX_TABLE_BYTES, Table, atomic_write_bytes
 
-__all__ = ["CACHE", "cached_table", "read_trial_csv"]
+__all__ = ["CACHE", "cached_table", "keep_parse", "read_trial_csv", "trial_reader"]
 
 #: The session-relative folder of the parsed copies.
 CACHE = "cache"
-#: The stored tables whose parse is kept: the folders of files that never change.
+#: The stored tables whose parse is kept: the folders of files that never change ...
 _STORED = ("trials", "feedforward")
+#: ... and the session's own files that never change (their sha256 is in session.json).
+_STORED_FILES = ("reference.csv",)
 _VERSION = "1"
 
 
 def _cache_folder(path) -> Path | None:
     """``DIR/cache`` when ``path`` is a stored table of session ``DIR``, else None."""
     p = Path(path)
-    root = p.parent.parent
-    if p.parent.name not in _STORED or not (root / "session.json").is_file():
+    root = p.parent.parent if p.parent.name in _STORED else p.parent
+    if p.parent.name not in _STORED and p.name not in _STORED_FILES:
+        return None
+    if not (root / "session.json").is_file():
         return None
     folder = root / CACHE
     if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
@@ -80,6 +85,42 @@ def _store(file: Path, table: Table) -> None:
         atomic_write_bytes(file, json.dumps(head).encode() + b"\n" + body, durable=False)
 
 
+def _key(text: str, reader: str) -> str:
+    return hashlib.sha256(f"{_VERSION}\n{reader}\n{text}".encode()).hexdigest()
+
+
+def keep_parse(path, text: str, reader: str, table: Table) -> None:
+    """Keep the parse of a stored file that was parsed before it was stored.
+
+    A trial is parsed when it comes in (from the inbox), then stored unchanged: its parse is
+    the stored copy's, so the next process reads its numbers instead of parsing it again.
+
+    Parameters
+    ----------
+    path : path-like
+        The stored file (as for :func:`cached_table`; any other path: nothing is kept).
+    text : str
+        Its text, the one ``table`` was parsed from.
+    reader : str
+        As for :func:`cached_table` (:func:`trial_reader` for a trial).
+    table : Table
+        The parse.
+    """
+    folder = _cache_folder(path)
+    if folder is not None:
+        _store(folder / f"{_key(text, reader)}.f8", table)
+
+
+def trial_reader(joints) -> str:
+    """The ``reader`` of a trial's parse (:func:`read_trial_csv`) for the session's joints.
+
+    Parameters
+    ----------
+    joints : None, int or sequence of str
+    """
+    return f"trial {joints!r}"
+
+
 def cached_table(path, text: str, reader: str, read: Callable[[], Table]) -> Table:
     """``read()``, or the copy of its result kept for the same text and reader.
 
@@ -103,8 +144,7 @@ def cached_table(path, text: str, reader: str, read: Callable[[], Table]) -> Tab
     folder = _cache_folder(path)
     if folder is None:
         return read()
-    key = hashlib.sha256(f"{_VERSION}\n{reader}\n{text}".encode()).hexdigest()
-    file = folder / f"{key}.f8"
+    file = folder / f"{_key(text, reader)}.f8"
     table = _load(file, path)
     if table is None:
         table = read()
@@ -132,6 +172,6 @@ def read_trial_csv(path, max_bytes: int = MAX_TABLE_BYTES, text: str | None = No
     return cached_table(
         path,
         text,
-        f"trial {joints!r}",
+        trial_reader(joints),
         lambda: exo_io.read_trial_csv(path, max_bytes, text, joints),
     )

@@ -177,8 +177,11 @@ def update_bytes(session, data):
         ``info`` holds the update's diagnostics and, for a shortened step, ``"note"``.
     """
     from exo_ilc.session.formats import feedforward_bytes
+    from exo_ilc.session.providers import single_threaded
 
-    u_next, expected, note, info = propose(session.law, data, session.model, session.reference)
+    law = session.law
+    with single_threaded():  # the same sums in every process, and no threads to wait for
+        u_next, expected, note, info = propose(law, data, session.model, session.reference)
     if u_next is None:
         return None, None, note, info
     tau_next = session.tau_ff(u_next)

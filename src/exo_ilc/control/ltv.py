@@ -189,7 +189,7 @@ class LTVLifted(LiftedModel):
         from exo_ilc.control.ltv_kernels import adjoint
 
         e = self._check(e, self.p, "e")
-        return adjoint(self.A, self.B, np.ascontiguousarray(self.C.T), np.ascontiguousarray(e))
+        return adjoint(self.A, self.B, self.C.T, np.ascontiguousarray(e))
 
     def norm_optimal_step(self, e, q: float, r: float):
         """The Riccati solution of ``min q sum |e_k - y_k|^2 + r sum |du_k|^2`` (O(N m^3)).

@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -230,12 +231,17 @@ def read_prediction(path, raw: bytes, n: int):
     n : int
         Joints.
     """
+    data = _prediction_numbers(str(path), raw, n)  # an add reads the same one twice
+    return data[:, 1 : n + 1].copy(), float(data[0, n + 1])
+
+
+@lru_cache(maxsize=2)
+def _prediction_numbers(path: str, raw: bytes, n: int) -> np.ndarray:
     lines = table_text(path, raw).splitlines()
     want = ["t", *(f"e{j + 1}" for j in range(n)), "spread"]
     if not lines or lines[0].strip().split(",") != want:
         raise ExoIlcInputError(f"{path}: not a prediction of {n} joints")
-    data = np.array([[float(x) for x in line.split(",")] for line in lines[1:] if line])
-    return data[:, 1 : n + 1], float(data[0, n + 1])
+    return np.array([[float(x) for x in line.split(",")] for line in lines[1:] if line])
 
 
 def departure_verdict(data, expected) -> tuple[str | None, float]:

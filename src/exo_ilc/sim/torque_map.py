@@ -47,6 +47,14 @@ def torque_map_along(
     N, n = q.shape
     if n != arm.nq or qd.shape != q.shape:
         raise ExoIlcInputError(f"torque map: states must be (N, {arm.nq}), got {q.shape}")
+    A, c = _mass_and_bias(arm, q, qd)
+    dq, dv = (None, None) if a is None else _state_derivatives(arm, q, qd, a)
+    return TorqueMap(A, c, limit, dq, dv)
+
+
+def _mass_and_bias(arm: ArmModel, q, qd):
+    """A(q_k) (CRBA, symmetrised) and n(q_k, qd_k) (RNEA) at every sample."""
+    N, n = q.shape
     model, data = arm.model, arm.model.createData()
     A = np.empty((N, n, n))
     c = np.empty((N, n))
@@ -54,14 +62,18 @@ def torque_map_along(
     for k in range(N):
         A[k] = crba(model, data, q[k])  # upper triangle filled
         c[k] = nle(model, data, q[k], qd[k])
-    A = np.triu(A) + np.swapaxes(np.triu(A, 1), 1, 2)  # symmetric, all samples at once
-    dq = dv = None
-    if a is not None:
-        dq, dv = np.empty((N, n, n)), np.empty((N, n, n))
-        for k in range(N):
-            pin.computeRNEADerivatives(model, data, q[k], qd[k], a[k])
-            dq[k], dv[k] = data.dtau_dq, data.dtau_dv
-    return TorqueMap(A, c, limit, dq, dv)
+    return np.triu(A) + np.swapaxes(np.triu(A, 1), 1, 2), c  # symmetric, all samples at once
+
+
+def _state_derivatives(arm: ArmModel, q, qd, a):
+    """d tau / d q and d tau / d qd at (q_k, qd_k, a_k) (RNEA derivatives)."""
+    N, n = q.shape
+    model, data = arm.model, arm.model.createData()
+    dq, dv = np.empty((N, n, n)), np.empty((N, n, n))
+    for k in range(N):
+        pin.computeRNEADerivatives(model, data, q[k], qd[k], a[k])
+        dq[k], dv[k] = data.dtau_dq, data.dtau_dv
+    return dq, dv
 
 
 def linearize_provider(arm: ArmModel):
@@ -76,9 +88,16 @@ def linearize_provider(arm: ArmModel):
     -------
     callable
     """
+    last: dict = {}  # A, n along the last (q, qd): the increment law asks twice per trial
 
     def linearize(q, qd, a) -> TorqueMap:
-        return torque_map_along(arm, q, qd, np.inf, a=a)
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        key = (q.shape, q.tobytes(), qd.tobytes())
+        if last.get("key") != key:
+            tmap = torque_map_along(arm, q, qd, np.inf)
+            last.update(key=key, A=tmap.A, c=tmap.c)
+        dq, dv = _state_derivatives(arm, q, qd, np.asarray(a, float))
+        return TorqueMap(last["A"].copy(), last["c"].copy(), np.inf, dq, dv)
 
     return linearize
 

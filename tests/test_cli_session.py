@@ -13,7 +13,7 @@ import pytest
 from exo_ilc.reference import Reference
 from exo_ilc.session.session import Session
 from tests.support.cli import assert_one_line, cli_env, run_cli
-from tests.support.sessions import EXO_ILC, Q_FINAL, make_session, synthetic_trial
+from tests.support.sessions import EXO_ILC, Q_FINAL, make_session, synthetic_trial, tree_digest
 
 TRIALS = 6
 
@@ -43,13 +43,12 @@ def _files(session_root) -> list[str]:
 def test_add_of_several_trials_adds_none_when_one_is_refused(capsys, work):
     """Exit 2 means nothing changed: every trial is checked before any is added."""
     s = work / "S"
-    before = {p.relative_to(s): p.read_bytes() for p in s.rglob("*") if p.is_file()}
+    before = tree_digest(s)  # the parse cache aside: any command that reads may add to it
     proc = run_cli(capsys, "session", "add", s, work / "t0.csv", work / "bad.csv", work / "t1.csv")
     assert proc.stdout == ""
     assert_one_line(proc, "nothing was added")
     assert "bad.csv" in proc.stderr
-    after = {p.relative_to(s): p.read_bytes() for p in s.rglob("*") if p.is_file()}
-    assert _files(s) == [] and after == before
+    assert _files(s) == [] and tree_digest(s) == before
 
 
 def test_add_help_documents_its_exit_codes(capsys):

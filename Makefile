@@ -1,7 +1,7 @@
-# exo-ilc: `make demo` (the paper's scenario), `make test` (lint, tests, notebooks, doctests),
-# `make test-fast` (the quick tests, between edits), `make test-slow` (the tests marked slow),
-# `make docs` (the static site in site/). Each installs what it needs into .venv, quietly: pip's
-# output goes to .venv/install.log, shown only when an install fails.
+# exo-ilc: `make demo` (the paper's scenario), `make test` (lint, every test, notebooks,
+# doctests), `make test-fast` (the quick tests, between edits), `make test-slow` (only the tests
+# marked slow), `make docs` (the static site in site/). Each installs what it needs into .venv,
+# quietly: pip's output goes to .venv/install.log, shown only when an install fails.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -55,13 +55,14 @@ format: $(STAMP)
 test: lint
 	@echo "benchmarks, quick"
 	@$(BIN)/python benchmarks/run.py --quick
-	@echo "the test suite (the slow tests: make test-slow)"
-	@$(BIN)/python -m pytest tests -m "not slow"
+	@echo "the test suite, the slow tests included"
+	@$(BIN)/python -m pytest tests
 	@echo "the docstring examples"
 	@$(BIN)/python -m pytest --doctest-modules src/exo_ilc -q
 
-# The tests marked slow: the README's commands run as printed, and every test over about 2 s
-# (whole runs, sessions driven through processes, the engines' contract on every robot).
+# Only the tests marked slow (make test runs them too): the README's commands run as printed,
+# and every test over about 2 s (whole runs, sessions driven through processes, the engines'
+# contract on every robot).
 test-slow: $(STAMP)
 	@$(BIN)/python -m pytest tests -m slow
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 from pathlib import Path
@@ -9,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exo_ilc.cli import main
 from tests.support.sessions import EXO_ILC, env
 
 TRIALS = 5
@@ -16,10 +19,20 @@ TOL = 1e-3
 
 
 def _run(*args, check=True):
+    """``exo-ilc ARGS`` as a process of its own."""
     run = subprocess.run([EXO_ILC, *map(str, args)], env=env(), capture_output=True, text=True)
     if check:
         assert run.returncode == 0, run.stderr[-3000:]
     return run
+
+
+def _here(*args) -> str:
+    """``exo-ilc ARGS`` in this process (no interpreter start-up): its stdout."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([str(a) for a in args])
+    assert code == 0, err.getvalue()[-3000:]
+    return out.getvalue()
 
 
 def _session(work: Path, name: str) -> Path:
@@ -30,12 +43,12 @@ def _session(work: Path, name: str) -> Path:
     (work / "reference.csv").write_bytes(
         csv_bytes(["t", "q1", "q2", "q3"], np.column_stack([ref.t, ref.q]))
     )
-    _run("session", "new", work / name, "--reference", work / "reference.csv")
+    _here("session", "new", work / name, "--reference", work / "reference.csv")
     return work / name
 
 
 def _status(session: Path) -> dict:
-    return json.loads(_run("session", "status", session, "--json", "--no-figure").stdout)
+    return json.loads(_here("session", "status", session, "--json", "--no-figure"))
 
 
 def _first_within(trials) -> int | None:
@@ -91,12 +104,12 @@ def test_no_trial_but_the_pushed_one_leaves_the_joints_range(sessions):
 
 def test_a_kept_out_trial_can_be_readmitted_by_the_therapist(tmp_path):
     s = _session(tmp_path, "S")
-    _run("session", "simulate", s, "--trials", 3, "--push", 3)
+    _here("session", "simulate", s, "--trials", 3, "--push", 3)  # as a process: sessions above
     assert _status(s)["trials"][2]["reason"].startswith("kept out")
-    bad = _run("session", "admit", s, 2, check=False)
+    bad = _run("session", "admit", s, 2, check=False)  # the real command's refusal
     assert bad.returncode == 2 and "was not kept out" in bad.stderr
     assert "Traceback" not in bad.stderr
-    _run("session", "admit", s, 3)
+    _here("session", "admit", s, 3)
     trials = _status(s)["trials"]
     assert len(trials) == 4 and trials[3]["sha256"] == trials[2]["sha256"]  # the same trial
     # judged no more: learned from (here the push corrupts the rigid identification, whose

@@ -4,7 +4,8 @@ The "exoskeleton" (this file run as a script) is the paper's nonlinear arm with 
 masses +20 % and eta of eq. (19) (``exo_ilc.studies.paper.build_arms`` / ``build_plant`` of
 the paper scenario), computed torque from the nominal model plus PD inside. For every trial it
 reads ``DIR/next_feedforward.csv`` and ``DIR/reference.csv``, runs the trial, writes the trial
-CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add``. The test compares the session's errors
+CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add`` (the console script for the
+first trial, :func:`exo_ilc.cli.main` in its own process for the others). The test compares the session's errors
 per trial with an in-process :func:`~exo_ilc.sim.learning.run_learning` of the same law on the
 same plant. Reference: the paper's (quintic, T = 5 s, dt = 1 ms), 5 trials: the goal "every
 joint within 1e-3 rad by trial 5" is stated for that scenario.
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.support.sessions import EXO_ILC, Q_FINAL, env, run_exoskeleton
+from tests.support.sessions import EXO_ILC, Q_FINAL, add_trial, env, run_exoskeleton
 
 TRIALS = 5
 TOLERANCE = 1e-3
@@ -55,7 +56,7 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
         trial = work / f"trial_{k:02d}.csv"
         table = np.column_stack([data.t, data.q, data.qd, data.qdd, result.torque])
         atomic_write_bytes(trial, csv_bytes(cols, table))
-        subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
+        add_trial(session, trial, as_process=k == 1)
 
 
 @pytest.fixture(scope="module")

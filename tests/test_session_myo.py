@@ -4,7 +4,8 @@ The "exoskeleton" (this file run as a script) is MyoSuite's MyoArm coupled to th
 q1, q2, q3 (:class:`~exo_ilc.sim.musculoskeletal.MusculoskeletalPlant`, built by
 ``build_plant`` on the ``myo_passive`` robustness scenario, shortened to a 0.5 s reach at
 dt = 4 ms). For every trial it reads ``DIR/reference.csv`` and ``DIR/next_feedforward.csv``,
-runs the trial, writes the trial CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add``.
+runs the trial, writes the trial CSV (t, q, qd, qdd, tau) and calls ``exo-ilc session add``
+(the console script for the first trial, :func:`exo_ilc.cli.main` in its process after).
 The session is made by ``exo-ilc session new`` with a config of the myo scenarios' gains
 (Kp = 2500, Kv = 100) and ``newton_ilc``. Three trials: every one is accepted, the worst
 joint's error falls, and every feedforward the session wrote is within the effort limits.
@@ -22,7 +23,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from tests.support.sessions import EXO_ILC, env, run_exoskeleton
+from tests.support.sessions import EXO_ILC, add_trial, env, run_exoskeleton
 
 #: MyoSuite's arm (MuJoCo) in every test here.
 pytestmark = pytest.mark.myo
@@ -80,7 +81,7 @@ def exoskeleton(session: Path, work: Path, trials: int) -> None:
         table = np.column_stack([data.t, data.q, data.qd, data.qdd, result.torque])
         trial = work / f"trial_{k:02d}.csv"
         atomic_write_bytes(trial, csv_bytes(TRIAL_COLUMNS, table))
-        subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
+        add_trial(session, trial, as_process=k == 1)
 
 
 @pytest.fixture(scope="module")

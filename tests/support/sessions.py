@@ -160,6 +160,22 @@ def two_trial_session(work: Path) -> Session:
     return Session.open(s.root)
 
 
+def add_trial(session: Path, trial: Path, as_process: bool) -> None:
+    """``exo-ilc session add SESSION TRIAL`` from an exoskeleton script's process.
+
+    As a process of its own (the console script, as a device would call it) when
+    ``as_process``, else through :func:`exo_ilc.cli.main` in the caller's process: the same
+    command on the same files, without an interpreter's start-up and imports per trial.
+    """
+    if as_process:
+        subprocess.run([EXO_ILC, "session", "add", str(session), str(trial)], check=True)
+        return
+    from exo_ilc.cli import main
+
+    code = main(["session", "add", str(session), str(trial)])
+    assert code == 0, f"session add {trial}: exit {code}"
+
+
 def run_exoskeleton(script, session: Path, work: Path, trials: int) -> tuple[dict, str]:
     """Run ``script`` as the exoskeleton's own process against ``session`` (files only).
 

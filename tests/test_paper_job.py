@@ -12,6 +12,7 @@ import pytest
 from exo_ilc.config.scenario import load_scenario
 from exo_ilc.report.metrics import METRICS_COLUMNS
 from exo_ilc.studies.paper import paper_job, run_scenario
+from tests.support.cli import run_cli
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
@@ -79,13 +80,22 @@ def _cli(*args):
         (["paper"], "required"),
     ],
 )
-@pytest.mark.slow
-def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
     (tmp_path / "bad.toml").write_text('[law]\nbse = "total"\n')
-    proc = _cli(*[a.format(tmp=tmp_path) for a in args])
+    proc = run_cli(capsys, *[a.format(tmp=tmp_path) for a in args])
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.slow
+def test_cli_bad_input_through_the_console_script_is_one_line_exit_2(tmp_path):
+    (tmp_path / "bad.toml").write_text('[law]\nbse = "total"\n')
+    proc = _cli("paper", "--out", str(tmp_path / "o"), "--config", str(tmp_path / "bad.toml"))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unknown key 'law.bse'" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
 
 
 def test_cli_urdf_for_a_patient(tmp_path):
@@ -165,18 +175,18 @@ def test_ctrl_c_keeps_what_was_done(tmp_path):
 
 
 @pytest.mark.slow
-def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path):
+def test_engine_option_reaches_the_plant_and_both_engines_agree(tmp_path, capsys):
     """--engine sets nonlinear.engine (recorded in run.json) and the two engines give the
-    same errors (the compiled kernels are checked against Pinocchio in test_compiled_kernels.py)."""
+    same errors (the compiled kernels are checked against Pinocchio in test_compiled_kernels.py).
+    In this process: the console script's own runs are test_ctrl_c_keeps_what_was_done's."""
     rows = {}
     for engine in ("pinocchio", "compiled"):
         out = tmp_path / engine
         cfg = tmp_path / "short.toml"
         cfg.write_text('[run]\nduration = 1.0\nplants = ["nonlinear"]\n')
-        proc = subprocess.run(
-            [EXO_ILC, "paper", "--out", str(out), "--config", str(cfg), "--iterations", "3",
-             "--engine", engine, "--no-progress"],
-            capture_output=True, text=True, timeout=600,
+        proc = run_cli(
+            capsys, "paper", "--out", out, "--config", cfg, "--iterations", "3",
+            "--engine", engine, "--no-progress",
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr
         assert json.loads((out / "run.json").read_text())["config"]["nonlinear"]["engine"] == engine

@@ -31,9 +31,12 @@ def cli(capsys):
     return run
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def small_run(tmp_path_factory):
-    """A finished ``paper`` run of :data:`SHORT` (no playback); its scenario is ``../s.toml``."""
+    """A finished ``paper`` run of :data:`SHORT` (no playback); its scenario is ``../s.toml``.
+
+    Made once for the whole run: the tests that take it only read it.
+    """
     from exo_ilc.studies.paper import paper_job
 
     out = tmp_path_factory.mktemp("small") / "run"

@@ -6,7 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.outputs import cli, full_disk, read_only, small_run  # noqa: F401 - fixtures
+from tests.support.outputs import (  # noqa: F401 - fixtures
+    cli,
+    full_disk,
+    paper_run,
+    read_only,
+    small_run,
+)
 from tests.support.robots import ARM_URDF
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from exo_ilc.config.scenario import load_scenario
 from exo_ilc.report.metrics import METRICS_COLUMNS
-from exo_ilc.studies.paper import paper_job, run_scenario
+from exo_ilc.studies.paper import run_scenario
 from tests.support.cli import run_cli
 
 EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
@@ -34,9 +34,8 @@ def test_default_options_meet_the_papers_claim(linearized_default):
 
 
 @pytest.mark.slow
-def test_job_writes_every_output(tmp_path):
-    out = paper_job(tmp_path / "run", iterations=3, progress=False)
-    run_dir = tmp_path / "run"
+def test_job_writes_every_output(paper_run):
+    out, run_dir = paper_run  # paper_job(..., iterations=3)
     assert not out.interrupted
     for plant in ("linearized", "nonlinear"):
         for fig in ("fig6", "fig7", "fig8", "fig9"):

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from exo_ilc.errors import ExoIlcInputError
-from exo_ilc.studies.paper import PLAYBACK, paper_job
+from exo_ilc.studies.paper import PLAYBACK
 from exo_ilc.viz.scene import PlaybackData, build_playback
 from tests.support.browser import arm_pixels, chromium, screenshot
 from tests.support.machine import CHROMIUM, NODE, need
@@ -25,10 +25,8 @@ EXO_ILC = str(Path(sys.executable).with_name("exo-ilc"))
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    paper_job(out, iterations=3, progress=False)  # keeps iterations 1 and 3
-    return out
+def run_dir(paper_run):
+    return paper_run[1]  # the paper's scenario, 3 iterations, 1 and 3 kept
 
 
 @pytest.mark.slow

@@ -46,6 +46,19 @@ def small_run(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="session")
+def paper_run(tmp_path_factory):
+    """A finished ``paper`` run of the paper's scenario, 3 iterations (1 and 3 kept), with its
+    playback: the job's result and its folder.
+
+    Made once for the whole run: the tests that take it only read it.
+    """
+    from exo_ilc.studies.paper import paper_job
+
+    out = tmp_path_factory.mktemp("paper3") / "run"
+    return paper_job(out, iterations=3, progress=False), out
+
+
 def mount_tmpfs(path: Path, options: str) -> bool:
     """Mount a tmpfs with ``options`` on ``path`` (made if missing); False unless root."""
     path.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,6 @@ import json
 import socket
 import struct
 import subprocess
-import sys
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -22,7 +21,7 @@ import pytest
 
 from tests.support.browser import Browser
 from tests.support.machine import CHROMIUM, need
-from tests.support.serving import until
+from tests.support.serving import start_server, until
 from tests.support.sessions import EXO_ILC, env, make_session, synthetic_trial
 
 #: A server whose connections time out after 1 s of silence and 3 s in all (10 and 60 s in
@@ -43,17 +42,9 @@ def server(tmp_path_factory):
     for i in (1, 2):
         s.add(synthetic_trial(s, work / f"trial_{i}.csv", seed=i))
     (work / "inbox").mkdir()
-    proc = subprocess.Popen(
-        [sys.executable, "-c", SERVE, str(s.root), str(work / "inbox")],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env(),
-    )
-    line = proc.stdout.readline()
-    assert "page http://127.0.0.1:" in line, (line, proc.stderr.read() if proc.poll() else "")
-    port = int(line.split("127.0.0.1:")[1].split("/")[0])
-    lines = [line]
+    proc, url = start_server(s.root, work / "inbox", script=SERVE)
+    port = int(url.split("127.0.0.1:")[1].split("/")[0])
+    lines = [f"page {url}"]  # the first line, read by start_server
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     reader.start()
     try:

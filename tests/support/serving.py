@@ -26,10 +26,11 @@ except ExoIlcInputError as exc:
 """
 
 
-def start_server(root: Path, inbox: Path):
-    """Start :data:`SERVE` on ``root`` and ``inbox``: the process and its page's URL."""
+def start_server(root: Path, inbox: Path, script: str = SERVE):
+    """Start ``script`` (default :data:`SERVE`) on ``root`` and ``inbox``: the process and its
+    page's URL (the first line it printed says it)."""
     proc = subprocess.Popen(
-        [sys.executable, "-c", SERVE, str(root), str(inbox)],
+        [sys.executable, "-c", script, str(root), str(inbox)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

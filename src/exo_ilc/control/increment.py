@@ -39,6 +39,7 @@ __all__ = [
     "Increment",
     "increment_closed_loop",
     "stable_closed_loop",
+    "blended",
     "hat_basis",
     "expm_batched",
 ]
@@ -355,6 +356,34 @@ def increment_closed_loop(
     return LTVLifted(A_cl, B_cl, Cout)
 
 
+def blended(
+    increment: Increment, prior: tuple[np.ndarray, np.ndarray, np.ndarray], weight
+) -> Increment:
+    """``weight * estimate + (1 - weight) * prior`` for each of ``M, C, K``.
+
+    Parameters
+    ----------
+    increment : Increment
+        The fitted ``M, C, K`` (its ``pairs`` and ``residual`` are kept).
+    prior : tuple of three (N, n, n) arrays
+        ``(M0, C0, K0)``.
+    weight : float or (N,) array
+        The estimate's weight, one for the trial or one per sample.
+
+    Returns
+    -------
+    Increment
+    """
+    w = np.asarray(weight, float)
+    if w.ndim == 1:
+        w = w[:, None, None]
+    mixed = [
+        w * f + (1.0 - w) * p0
+        for f, p0 in zip((increment.M, increment.C, increment.K), prior, strict=True)
+    ]
+    return Increment(*mixed, increment.pairs, increment.residual)
+
+
 def stable_closed_loop(
     increment: Increment,
     prior: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -410,9 +439,5 @@ def stable_closed_loop(
         w[bad] = 0.0 if halving >= 8 else 0.5 * w[bad]
         padded = np.pad(w, half, mode="edge")
         w = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).min(axis=1)
-        mixed = [
-            w[:, None, None] * f + (1.0 - w[:, None, None]) * p0
-            for f, p0 in zip((increment.M, increment.C, increment.K), prior, strict=True)
-        ]
-        current = Increment(*mixed, increment.pairs, increment.residual)
+        current = blended(increment, prior, w)
     return increment_closed_loop(current, A, T_q, T_v, dt, prior_mass), current, float(w.min())

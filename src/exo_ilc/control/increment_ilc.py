@@ -34,8 +34,8 @@ import numpy as np
 
 from exo_ilc.control.base import LearningLaw, LearningUpdate, PDFeedback, TrialData
 from exo_ilc.control.increment import (
-    Increment,
     IncrementEstimator,
+    blended,
     increment_closed_loop,
     stable_closed_loop,
 )
@@ -188,6 +188,7 @@ class IncrementILC(LearningLaw):
             if U:
                 lifted = SecantLifted(lifted, U, D, cg_iterations=30)
         ctrl, nominal, t_q, t_v = parts
+        prior = (nominal.A, nominal.dv, nominal.dq)
         weight = 1.0
         for _ in range(9):
             try:
@@ -213,12 +214,7 @@ class IncrementILC(LearningLaw):
             except (np.linalg.LinAlgError, ExoIlcInputError):
                 pass
             weight *= 0.5 if weight > 1 / 128 else 0.0
-            prior = (nominal.A, nominal.dv, nominal.dq)
-            mixed = [
-                weight * f + (1 - weight) * p0
-                for f, p0 in zip((fitted.M, fitted.C, fitted.K), prior, strict=True)
-            ]
-            inc = Increment(*mixed, fitted.pairs, fitted.residual)
+            inc = blended(fitted, prior, weight)
             lifted = increment_closed_loop(inc, ctrl.A, t_q, t_v, self.dt, nominal.A)
         raise UpdateRefused("the step on the patient's increment is not finite")
 

@@ -240,7 +240,6 @@ def scenario_law(
     name: str | None = None,
     params: Mapping | None = None,
     providers: Mapping[str, Callable] | None = None,
-    anti_windup: str | None = None,
     reference: Reference | None = None,
 ) -> tuple[LearningLaw, PDFeedback]:
     """The scenario's law (``[law] type`` and ``[law.params]``) or the registered law ``name``.
@@ -259,8 +258,6 @@ def scenario_law(
         law, else the law's defaults (:meth:`~exo_ilc.config.scenario.Scenario.params_for`).
     providers : mapping, optional
         Models of the arm for the laws that need one.
-    anti_windup : {"project", "freeze", "off"}, optional
-        Override of the scenario's ``[nonlinear] anti_windup``.
     reference : Reference, optional
         The run's reference (built from the scenario when omitted).
 
@@ -273,7 +270,7 @@ def scenario_law(
     params = scenario.params_for(name, params)
     context = law_context(scenario, providers, reference)
     sections = scenario.sections
-    wrappers = sections.law.wrappers(sections.plant, anti_windup)
+    wrappers = sections.law.wrappers(sections.plant)
     return make_law(name, context, params, wrappers)
 
 
@@ -364,7 +361,6 @@ def setup_run(
     law: str | None = None,
     params: Mapping | None = None,
     seed: int | None = None,
-    anti_windup: str | None = None,
     workdir: str | Path | None = None,
     arms: ScenarioArms | None = None,
 ) -> RunSetup:
@@ -381,8 +377,6 @@ def setup_run(
         The law's gains (see :func:`scenario_law`).
     seed : int, optional
         Seed of the trial-to-trial variations; default the scenario's ``run.seed``.
-    anti_windup : {"project", "freeze", "off"}, optional
-        Override of ``[nonlinear] anti_windup``.
     workdir : path-like, optional
         Where the anthropometric arms' URDF files are written (in memory when omitted).
     arms : ScenarioArms, optional
@@ -412,7 +406,7 @@ def setup_run(
     missing = tuple(need for need in needs if need not in providers)
     built, feedback = (None, None)
     if not missing:
-        built, feedback = scenario_law(scenario, name, params, providers, anti_windup, reference)
+        built, feedback = scenario_law(scenario, name, params, providers, reference)
     return RunSetup(
         scenario=scenario,
         arms=arms,
